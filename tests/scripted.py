@@ -13,6 +13,7 @@ class Scripted(BaseVLM):
         super().__init__("scripted")
         self.replies, self.requests = list(replies), []
 
-    def _send(self, messages, *, json_schema, temperature, max_tokens):
+    def _send(self, messages, *, json_schema, temperature, max_tokens, question=None):
+        self.questions = [*getattr(self, 'questions', []), question]
         self.requests.append(messages)
         return ProviderReply(self.replies.pop(0), None, None, "scripted")

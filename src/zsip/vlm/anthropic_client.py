@@ -120,7 +120,8 @@ class AnthropicVLM(BaseVLM):
         return anthropic_image_tokens(part.width, part.height, part.detail)
 
     def _send(
-        self, messages: Sequence[Message], *, json_schema: JsonSchema | None, temperature: float | None, max_tokens: int
+        self, messages: Sequence[Message], *, json_schema: JsonSchema | None, temperature: float | None, max_tokens: int,
+        question: Any = None,
     ) -> ProviderReply:
         anthropic = require("anthropic")
         system, msgs = to_anthropic(messages)

@@ -326,6 +326,21 @@ def split_settings(settings: VLMSettings | None, kwargs: dict[str, Any]) -> tupl
 
 # ------------------------------------------------------------------ protocol
 @runtime_checkable
+class Describable(Protocol):
+    """What a request's ``question`` offers a provider that shows it to a reader (``files:``, ``human``).
+
+    The model clients ignore it; the question types live above this layer
+    (:mod:`zsip.agent.questions`), so a provider knows only this shape:
+    ``describe()`` gives ``{"kind", "options": {field: [{"id", "meaning", "note"}]}, "schema", "images"}``
+    (JSON-ready; ``images`` are the captions in message order).
+    """
+
+    kind: str
+
+    def describe(self) -> dict[str, Any]: ...
+
+
+@runtime_checkable
 class VLM(Protocol):
     """A vision-language model: messages of text and images in, a :class:`VLMReply` out."""
 
@@ -343,6 +358,7 @@ class VLM(Protocol):
         json_schema: JsonSchema | None = None,
         temperature: float | None = None,
         max_tokens: int | None = None,
+        question: Any = None,
     ) -> VLMReply: ...
 
     def encode_image(self, image: Any) -> ImagePart: ...
@@ -425,7 +441,9 @@ class BaseVLM(ABC):
         json_schema: JsonSchema | None = None,
         temperature: float | None = None,
         max_tokens: int | None = None,
+        question: Any = None,
     ) -> VLMReply:
+        """One request; ``question`` is the typed question the messages render (opaque here, see :class:`Describable`)."""
         msgs = as_messages(messages)
         temp = self.settings.temperature if temperature is None else temperature
         mtok = max_tokens or self.settings.max_tokens
@@ -442,7 +460,7 @@ class BaseVLM(ABC):
             attempts += 1
             t = time.perf_counter()
             try:
-                out = self._send(msgs, json_schema=json_schema, temperature=temp, max_tokens=mtok)
+                out = self._send(msgs, json_schema=json_schema, temperature=temp, max_tokens=mtok, question=question)
             except VLMError as exc:  # before the retry policy logs it: a server may echo the key back
                 scrub_secrets(exc, self._secrets())
                 raise
@@ -483,7 +501,8 @@ class BaseVLM(ABC):
 
     @abstractmethod
     def _send(
-        self, messages: Sequence[Message], *, json_schema: JsonSchema | None, temperature: float | None, max_tokens: int
+        self, messages: Sequence[Message], *, json_schema: JsonSchema | None, temperature: float | None, max_tokens: int,
+        question: Any = None,
     ) -> ProviderReply:
         """One request to the provider (errors translated to zsip.vlm.errors); each client writes its own."""
 

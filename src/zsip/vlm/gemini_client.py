@@ -112,7 +112,8 @@ class GeminiVLM(BaseVLM):
         return system, contents
 
     def _send(
-        self, messages: Sequence[Message], *, json_schema: JsonSchema | None, temperature: float | None, max_tokens: int
+        self, messages: Sequence[Message], *, json_schema: JsonSchema | None, temperature: float | None, max_tokens: int,
+        question: Any = None,
     ) -> ProviderReply:
         _, types, genai_errors = _genai()
         system, contents = self._contents(messages)

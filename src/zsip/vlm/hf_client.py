@@ -117,7 +117,8 @@ class HFVLM(BaseVLM):
         return prompt, images
 
     def _send(
-        self, messages: Sequence[Message], *, json_schema: JsonSchema | None, temperature: float | None, max_tokens: int
+        self, messages: Sequence[Message], *, json_schema: JsonSchema | None, temperature: float | None, max_tokens: int,
+        question: Any = None,
     ) -> ProviderReply:
         torch = require("torch")
         prompt, images = self._prompt(messages)

@@ -148,7 +148,8 @@ class OpenAIVLM(BaseVLM):
         )
 
     def _send(
-        self, messages: Sequence[Message], *, json_schema: JsonSchema | None, temperature: float | None, max_tokens: int
+        self, messages: Sequence[Message], *, json_schema: JsonSchema | None, temperature: float | None, max_tokens: int,
+        question: Any = None,
     ) -> ProviderReply:
         openai = require("openai")
         kwargs: dict[str, Any] = {

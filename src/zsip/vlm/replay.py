@@ -125,9 +125,11 @@ class RecordingVLM:
         json_schema: JsonSchema | None = None,
         temperature: float | None = None,
         max_tokens: int | None = None,
+        question: Any = None,
     ) -> VLMReply:
         msgs = as_messages(messages)
-        reply = self.inner.complete(msgs, json_schema=json_schema, temperature=temperature, max_tokens=max_tokens)
+        reply = self.inner.complete(msgs, json_schema=json_schema, temperature=temperature, max_tokens=max_tokens,
+                                    question=question)
         t, n = _effective(self.inner, temperature, max_tokens)
         key, ckey = request_keys(msgs, json_schema, t, n)
         line = {
@@ -196,7 +198,7 @@ class ReplayVLM(BaseVLM):
             raise VLMSpecError("replay needs a cassette file: replay:FILE, e.g. replay:runs/ep1/vlm.jsonl")
         return cls(arg.strip(), **settings)
 
-    def _send(self, messages, *, json_schema, temperature, max_tokens) -> ProviderReply:
+    def _send(self, messages, *, json_schema, temperature, max_tokens, question=None) -> ProviderReply:
         """The recorded reply as a provider reply (replay serves whole replies in :meth:`complete`)."""
         reply = self.complete(messages, json_schema=json_schema, temperature=temperature, max_tokens=max_tokens)
         return ProviderReply(reply.text, reply.usage, reply.raw, reply.model)
@@ -208,6 +210,7 @@ class ReplayVLM(BaseVLM):
         json_schema: JsonSchema | None = None,
         temperature: float | None = None,
         max_tokens: int | None = None,
+        question: Any = None,
     ) -> VLMReply:
         msgs = as_messages(messages)
         t, n = _effective(self, temperature, max_tokens)

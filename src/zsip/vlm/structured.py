@@ -436,15 +436,16 @@ def call_structured_result(
     native: bool = True,
     temperature: float | None = None,
     max_tokens: int | None = None,
+    question: Any = None,
 ) -> StructuredResult[M]:
-    """Like :func:`call_structured`, returning the value together with the replies."""
+    """Like :func:`call_structured`, returning the value together with the replies (``question`` goes to the VLM)."""
     msgs = as_messages(messages)
     use_native = bool(native and getattr(vlm, "supports_json_schema", False))
     schema = schema_for(model, valid_options) if use_native else None
     replies: list[VLMReply] = []
     errors: list[str] = []
     for attempt in range(max_reasks + 1):
-        reply = vlm.complete(msgs, json_schema=schema, temperature=temperature, max_tokens=max_tokens)
+        reply = vlm.complete(msgs, json_schema=schema, temperature=temperature, max_tokens=max_tokens, question=question)
         replies.append(reply)
         got = try_parse(reply.text, model)
         if got.value is not None:
