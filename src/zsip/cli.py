@@ -105,7 +105,8 @@ def run_cmd(
     out: Path = typer.Option(..., "--out", help="episode folder: episode.json, images/, report.html, cam1.gif"),
     method: str = typer.Option("zsip", "--method", help="zsip, zsip-observe, zsip-push, zsip-grasp, passive, expert"),
     vlm: str = typer.Option("oracle", "--vlm", help="oracle, openai:MODEL, openai-compatible:MODEL@URL, "
-                            "anthropic:MODEL, gemini:MODEL, hf:PATH, replay:FILE"),
+                            "anthropic:MODEL, gemini:MODEL, hf:PATH, replay:FILE, files:DIR (a reader answers "
+                            "request folders), human or human:PORT (a person answers on a local page)"),
     oracle_noise: float = typer.Option(0.0, "--oracle-noise", help="probability the oracle picks a wrong option"),
     seed: int = typer.Option(0, "--seed", help="scene variation (a non-negative integer)"),
     max_steps: int = typer.Option(5, "--max-steps", help="iterations before giving up"),
@@ -140,7 +141,8 @@ def bench_cmd(
     tasks: str = typer.Option("all", "--tasks", help="comma-separated task ids, or all"),
     methods: str = typer.Option("zsip", "--methods", help="comma-separated: zsip, zsip-observe, zsip-push, "
                                 "zsip-grasp, passive, expert"),
-    vlm: str = typer.Option("oracle", "--vlm", help="comma-separated VLM strings"),
+    vlm: str = typer.Option("oracle", "--vlm", help="comma-separated VLM strings (files:DIR and human: the human "
+                            "baseline; human runs one episode at a time)"),
     trials: int = typer.Option(10, "--trials", help="seeds per task and method"),
     workers: int = typer.Option(0, "--workers", help="parallel episodes (0: one per CPU)"),
     executor: str = typer.Option("process", "--executor", help="process | ray"),

@@ -14,10 +14,13 @@ Conventions, fixed here once:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar
 
 import numpy as np
+
+#: a point or vector in the base frame (m)
+Vec3 = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
@@ -28,19 +31,11 @@ class Pose:
     quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
 
     def matrix(self) -> np.ndarray:
-        """The 4x4 homogeneous transform of this pose."""
-        w, x, y, z = self.quat
-        n = w * w + x * x + y * y + z * z
-        s = 2.0 / n
-        rot = np.array(
-            [
-                [1 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)],
-                [s * (x * y + z * w), 1 - s * (x * x + z * z), s * (y * z - x * w)],
-                [s * (x * z - y * w), s * (y * z + x * w), 1 - s * (x * x + y * y)],
-            ]
-        )
+        """The 4x4 homogeneous transform of this pose (the quaternion need not be unit length)."""
+        from scipy.spatial.transform import Rotation  # the package's one SO(3) implementation (zsip.sim.poses)
+
         out = np.eye(4)
-        out[:3, :3] = rot
+        out[:3, :3] = Rotation.from_quat(np.asarray(self.quat, float), scalar_first=True).as_matrix()
         out[:3, 3] = self.pos
         return out
 
@@ -93,6 +88,11 @@ class Frame:
     ``seg`` holds an integer per pixel indexing ``labels`` (``labels[0]`` is
     ``"background"``); text faces are their own labels, e.g. ``"eraser/text"``.
     ``depth`` is ``None`` for an RGB-only camera (cam2).
+
+    ``seg`` and ``state`` are privileged (the simulator's truth, never shown to
+    a model): ``state`` is the snapshot of the simulator at the instant the
+    frame was rendered (``World.snapshot()``), so that the frame can be judged
+    later at the state it shows (``World.restored(state)``); None off the simulator.
     """
 
     rgb: np.ndarray  # HxWx3 uint8
@@ -100,6 +100,7 @@ class Frame:
     seg: np.ndarray  # HxW int32
     labels: list[str]
     camera: CameraInfo
+    state: object | None = None
 
     def mask(self, label: str) -> np.ndarray:
         """Boolean mask of the pixels showing ``label``."""
@@ -118,36 +119,107 @@ class Observation:
 
 
 # ----------------------------------------------------------------- actions
+# The one action vocabulary of the package: what the policy of every method
+# plans, what a task's expert annotation is made of, and what the robot runs.
+# Each action runs itself on a robot (``action.run(robot)``: one small method
+# per type, the executor) and writes itself for records (``to_dict()``).
+# ``robot`` is anything with the primitives of ``zsip.robot.base.Robot``;
+# ``run`` returns that primitive's ``MotionResult``.
+
+def _jsonable(value: Any) -> Any:
+    """Tuples of numbers as lists of floats, numpy scalars as floats, a Pose as its dict."""
+    if isinstance(value, Pose):
+        return value.to_dict()
+    if isinstance(value, tuple):
+        return [float(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value)
+    return value
+
+
+class _Action:
+    """What every action shares: ``kind`` and ``to_dict``."""
+
+    kind: ClassVar[str]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: ``kind`` and every field (positions as lists, a pose as ``{pos, quat}``)."""
+        return {"kind": self.kind, **{f.name: _jsonable(getattr(self, f.name)) for f in fields(self)}}
+
+
+def _resolved(action: Any) -> None:
+    if action.grasp is None or action.yaw is None:
+        raise ValueError(f"{action.kind} of {action.object!r} has no grasp point or yaw yet: "
+                         "resolve it against the world first (zsip.tasks.base.resolve)")
+
+
 @dataclass(frozen=True)
-class Push:
-    """Straight push from ``start`` (pre-contact P) to ``end`` (post-contact D), base frame."""
+class Push(_Action):
+    """Straight push from ``start`` (pre-contact P) to ``end`` (post-contact D), base frame.
 
-    start: tuple[float, float, float]
-    end: tuple[float, float, float]
+    ``object`` names what is pushed where that is known (an expert annotation).
+    """
 
+    start: Vec3
+    end: Vec3
+    object: str | None = None
+    kind: ClassVar[str] = "push"
 
-@dataclass(frozen=True)
-class PickPlace:
-    """Top-down grasp at ``grasp`` with gripper yaw ``yaw`` (rad about +z), then place at ``place``."""
-
-    grasp: tuple[float, float, float]
-    yaw: float
-    place: tuple[float, float, float]
-
-
-@dataclass(frozen=True)
-class Lift:
-    """Top-down grasp at ``grasp`` with yaw ``yaw``, then hold the object's underside up to cam2."""
-
-    grasp: tuple[float, float, float]
-    yaw: float
+    def run(self, robot: Any) -> Any:
+        return robot.push(self.start, self.end)
 
 
 @dataclass(frozen=True)
-class MoveCamera:
-    """Move the wrist camera to ``pose`` (the OpenCV optical frame of cam1, base frame)."""
+class PickPlace(_Action):
+    """Top-down grasp at ``grasp`` with the fingers' closing axis at ``yaw`` (rad about +z), place at ``place``.
+
+    ``place`` is where the object's bottom centre is put down. ``grasp``/``yaw``
+    None mean "at ``object``'s centre where it is when this step runs" (an
+    expert step after another that moved it): privileged, filled from the
+    world by ``zsip.tasks.base.resolve`` before it runs.
+    """
+
+    grasp: Vec3 | None
+    yaw: float | None
+    place: Vec3
+    object: str | None = None
+    kind: ClassVar[str] = "grasp"
+
+    def run(self, robot: Any) -> Any:
+        _resolved(self)
+        return robot.pick_and_place(self.grasp, self.yaw, self.place)
+
+
+@dataclass(frozen=True)
+class Lift(_Action):
+    """Top-down grasp at ``grasp`` with yaw ``yaw``, hold the object's underside up to cam2, put it back.
+
+    ``grasp``/``yaw`` None: as for :class:`PickPlace`.
+    """
+
+    grasp: Vec3 | None
+    yaw: float | None
+    object: str | None = None
+    kind: ClassVar[str] = "lift"
+
+    def run(self, robot: Any) -> Any:
+        _resolved(self)
+        return robot.lift_to_camera(self.grasp, self.yaw)
+
+
+@dataclass(frozen=True)
+class MoveCamera(_Action):
+    """Move the wrist camera to ``pose`` (the OpenCV optical frame of cam1, base frame).
+
+    ``look_at`` is the point the camera was aimed at, where that is known.
+    """
 
     pose: Pose
+    look_at: Vec3 | None = None
+    kind: ClassVar[str] = "observe"
+
+    def run(self, robot: Any) -> Any:
+        return robot.move_camera(self.pose)
 
 
 Action = Push | PickPlace | Lift | MoveCamera
@@ -165,6 +237,24 @@ class StepRecord:
     images: dict[str, str] = field(default_factory=dict)
     prompts: dict[str, str] = field(default_factory=dict)  # system prompts sent, by role (analyser, policy)
     replies: dict[str, list[str]] = field(default_factory=dict)  # raw VLM replies, re-asks included
+
+
+@dataclass
+class EpisodeOutcome:
+    """What one run of a method returns, before judging: the same for the agent loop and the expert.
+
+    ``status`` is ``resolved``, ``max_steps``, ``vlm_error``, ``robot_error``,
+    ``goal_not_visible``, ...; ``last_end_point`` is where the last action's
+    work ended (what PE and OSR measure); ``visibility`` is the expert's own
+    verdict on the goal (``Visibility.to_dict()``), None where there is none.
+    """
+
+    status: str
+    answer: str | None
+    steps: list[StepRecord]
+    last_end_point: Vec3 | None
+    error: str | None = None
+    visibility: dict[str, Any] | None = None
 
 
 @dataclass

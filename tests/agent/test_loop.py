@@ -41,7 +41,7 @@ def test_a_push_line_that_was_not_offered_is_re_asked():
     policy = Policy(vlm, SimSegmenter.for_world(scene.world))
     z = AnalyserReply(target_object="black eraser", action="push", output="go")
     planned = policy.plan("push", z, robot.observe(), Memory(), scene.task.query, 0)
-    assert planned.reasks == 1 and planned.choice.push_line == "P2"
+    assert planned.reasks == 1 and planned.choice["push_line"] == "P2"
     reask = vlm.requests[1][-1].text
     assert "P9" in reask and "P1, P2, P3, P4, P5, P6" in reask
 

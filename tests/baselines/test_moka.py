@@ -4,21 +4,16 @@ import numpy as np
 import pytest
 from tests.scripted import Scripted
 
-from zsip.agent.loop import AgentConfig
 from zsip.agent.memory import Memory
 from zsip.agent.parsing import AnalyserReply
 from zsip.agent.policy import PolicyError
-from zsip.baselines.moka import MARKERS, TILE_COLOUR, MokaPolicy, TileGrid, draw_tiles, mark, moka_prompt
+from zsip.agent.questions import MokaPushQuestion
+from zsip.baselines.moka import TILE_COLOUR, MokaPolicy, TileGrid, draw_tiles, mark, moka_prompt
 from zsip.eval.episode import EpisodeConfig, run_episode
 from zsip.perception.segment import SimSegmenter
 from zsip.robot.mujoco_robot import MujocoRobot
 from zsip.tasks import build_scene
 from zsip.types import Push
-from zsip.vlm.oracle import EXTRA_ANSWERERS
-
-
-def _moka(**kw):
-    return AgentConfig(max_steps=5, use_memory=False, make_policy=MokaPolicy, **kw)
 
 
 def test_tiles_map_to_pixels_and_back():
@@ -52,7 +47,7 @@ def test_every_tile_label_is_drawn_in_its_own_tile():
         assert near[y0 + 40:y1 - 5, x0 + 45:x1 - 5].sum() == 0, n  # and nowhere else in the tile
 
 
-def test_marks_prompt_and_oracle_registration():
+def test_marks_and_prompts():
     scene = build_scene("task1", 0)
     frame = MujocoRobot(scene.world).observe().cam1
     marks = mark(frame.rgb, frame.mask("eraser"))
@@ -60,9 +55,7 @@ def test_marks_prompt_and_oracle_registration():
     assert marks.image.shape == frame.rgb.shape and not np.array_equal(marks.image, frame.rgb)
     for kind in ("push", "grasp", "lift"):
         text = moka_prompt(kind, marks).lower()
-        assert "mark-based visual prompting" in text and MARKERS[kind] in text
-        assert [k for k, m in MARKERS.items() if m in text] == [kind]  # each marker names one prompt
-        assert EXTRA_ANSWERERS[f"moka-{kind}"][0] == MARKERS[kind]
+        assert "mark-based visual prompting" in text and "5 x 5 lettered tiles" in text
     assert "A1, B1" in moka_prompt("push", marks) and "P1, P2, P3, P4, P5" in moka_prompt("grasp", marks)
 
 
@@ -75,28 +68,28 @@ def test_a_tile_that_was_not_offered_is_re_asked_and_observe_is_refused():
     z = AnalyserReply(target_object="black eraser", action="push", output="go")
     obs = robot.observe()
     planned = policy.plan("push", z, obs, Memory(), scene.task.query, 0)
-    assert planned.reasks == 1 and planned.choice.pre_contact_tile == "B3"
-    assert planned.choice.post_contact_tile == "D3" and planned.detail == "push B3 -> D3"
+    assert planned.reasks == 1 and planned.choice["pre_contact_tile"] == "B3"
+    assert planned.choice["post_contact_tile"] == "D3" and planned.detail == "push B3 -> D3"
+    q = planned.questions[0]
+    assert isinstance(q, MokaPushQuestion) and vlm.questions == [q, q]  # the provider is given the typed question
+    assert q.option("pre_contact_tile", "B3").meaning == planned.action.start  # a tile means its 3-D point
     assert isinstance(planned.action, Push) and "moka" in planned.eo
     a = planned.action
     assert a.start[2] == a.end[2] and a.end[1] < a.start[1]  # right in the image is the robot's -y here
     reask = vlm.requests[1][-1].text
     assert "F9" in reask and "A1" in reask and "E5" in reask
-    with pytest.raises(PolicyError, match="no camera moves"):
+    with pytest.raises(PolicyError, match="offers no 'observe' action"):
         policy.plan("observe", AnalyserReply(action="observe", output="go"), obs, Memory(), scene.task.query, 0)
 
 
-def test_oracle_episode_task1_runs_to_a_clean_end(tmp_path):
-    ep = run_episode("task1", 0, tmp_path / "t1",
-                     EpisodeConfig(agent=_moka(), animation_period_s=0))
-    assert ep.status in ("resolved", "max_steps"), [s.outcome for s in ep.steps]
-    assert ep.steps and ep.steps[0].action["kind"] == "push" and "eo_moka" in ep.steps[0].images
-    print("task1 seed 0 success:", ep.success)
+def test_oracle_episode_task1_succeeds_with_a_tile_push(tmp_path):
+    ep = run_episode("task1", 0, tmp_path / "t1", EpisodeConfig(method="moka", animation_period_s=0))
+    assert ep.status == "resolved" and ep.success, [s.outcome for s in ep.steps]
+    assert ep.steps[0].action["kind"] == "push" and "eo_moka" in ep.steps[0].images
 
 
 def test_oracle_resolves_task4_with_a_grasp_and_a_place_tile():
-    ep = run_episode("task4", 0, None, EpisodeConfig(agent=_moka(actions=("push", "grasp", "lift")),
-                                                      animation_period_s=0))
+    ep = run_episode("task4", 0, None, EpisodeConfig(method="moka", animation_period_s=0))
     assert ep.status == "resolved" and ep.success, [s.outcome for s in ep.steps]
     first = ep.steps[0]
     assert first.executed and first.action["kind"] == "grasp"

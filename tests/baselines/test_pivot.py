@@ -5,16 +5,17 @@ import itertools
 import numpy as np
 from tests.scripted import Scripted
 
-from zsip.agent.loop import AgentConfig
 from zsip.agent.memory import Memory
 from zsip.agent.parsing import AnalyserReply
-from zsip.baselines.pivot import MARKER, PivotChoice, PivotConfig, PivotPolicy, refit, sample
+from zsip.agent.policy import PolicyConfig
+from zsip.agent.questions import PivotQuestion
+from zsip.agent.questions.marks import PivotChoice
+from zsip.baselines.pivot import MARKER, PivotPolicy, refit, sample
 from zsip.eval.episode import EpisodeConfig, run_episode
 from zsip.perception.segment import SimSegmenter
 from zsip.robot.mujoco_robot import MujocoRobot
 from zsip.tasks import build_scene
 from zsip.types import Push
-from zsip.vlm.oracle import EXTRA_ANSWERERS
 
 
 def test_the_refit_narrows_the_gaussian_over_iterations():
@@ -37,7 +38,6 @@ def test_the_refit_narrows_the_gaussian_over_iterations():
 
 def test_the_reply_lists_numbers():
     assert PivotChoice.model_validate({"best": "3, 7, 1"}).best == ["3", "7", "1"]
-    assert "pivot" in EXTRA_ANSWERERS and EXTRA_ANSWERERS["pivot"][0] == MARKER
 
 
 def test_a_number_that_was_not_offered_is_re_asked():
@@ -45,7 +45,7 @@ def test_a_number_that_was_not_offered_is_re_asked():
     robot = MujocoRobot(scene.world)
     ok = "- Thought: these.\n- Best: 2, 5, 1"
     vlm = Scripted(["- Thought: nine.\n- Best: 9, 2, 1", ok, ok, ok])
-    policy = PivotPolicy(vlm, SimSegmenter.for_world(scene.world), PivotConfig(seed=1))
+    policy = PivotPolicy(vlm, SimSegmenter.for_world(scene.world), PolicyConfig(seed=1))
     z = AnalyserReply(target_object="black eraser", action="push", output="go")
     planned = policy.plan("push", z, robot.observe(), Memory(), scene.task.query, 0)
     assert planned.reasks == 1 and isinstance(planned.action, Push)
@@ -54,21 +54,21 @@ def test_a_number_that_was_not_offered_is_re_asked():
     assert "'9' was not offered" in reask and "1, 2, 3, 4, 5, 6, 7, 8" in reask
     assert MARKER in vlm.requests[0][0].text
     assert planned.choice["chosen"] == [[2, 5, 1]] * 3
+    assert len(planned.questions) == 3 and all(isinstance(q, PivotQuestion) for q in planned.questions)
+    assert all(isinstance(o.meaning, Push) for o in planned.questions[0].candidates)  # each arrow means a 3-D push
     scene.world.close()
 
 
-def test_an_oracle_episode_on_task1_ends_cleanly(tmp_path):
-    cfg = AgentConfig(max_steps=5, make_policy=PivotPolicy, actions=("push", "grasp", "lift"))
-    ep = run_episode("task1", 0, tmp_path, EpisodeConfig(agent=cfg, animation_period_s=0))
-    assert ep.status in ("resolved", "max_steps"), [s.outcome for s in ep.steps]
+def test_an_oracle_episode_on_task1_succeeds(tmp_path):
+    ep = run_episode("task1", 0, tmp_path, EpisodeConfig(method="pivot", animation_period_s=0))
+    assert ep.status == "resolved" and ep.success, [s.outcome for s in ep.steps]
     first = ep.steps[0]
     assert first.action["kind"] == "push" and first.replies["policy"]
     assert any(MARKER in p for p in first.prompts.values())
 
 
 def test_pivot_active_runs_an_observe_step_on_task8(tmp_path):
-    cfg = AgentConfig(max_steps=3, make_policy=PivotPolicy, actions=("push", "grasp", "lift", "observe"))
-    ep = run_episode("task8", 0, tmp_path, EpisodeConfig(agent=cfg, animation_period_s=0))
+    ep = run_episode("task8", 0, tmp_path, EpisodeConfig(method="pivot-active", max_steps=3, animation_period_s=0))
     observe = [s for s in ep.steps if s.action and s.action["kind"] == "observe"]
     assert observe and observe[0].executed, [s.outcome for s in ep.steps]
     assert abs(observe[0].action["pose"]["pos"][2] - 0.35) < 0.1  # 0.35 m above the table point chosen

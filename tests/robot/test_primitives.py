@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from zsip.robot.base import Failure
-from zsip.robot.kinematics import observe_pose
 from zsip.robot.mujoco_robot import MujocoRobot
 from zsip.sim import objects as lib
-from zsip.sim.world import Placed, World
+from zsip.sim.poses import observe_pose
+from zsip.sim.world import CAM2_HOLD_POINT, Placed, World
 from zsip.tasks import build_scene
 from zsip.tasks.base import closing_yaw, push_through
 from zsip.tasks.visibility import goal_visibility
@@ -52,20 +52,35 @@ def test_pick_and_place_lands_the_blue_block_upright_within_2cm():
     assert _up_tilt_deg(w, "blue_block") < 5
 
 
-def test_lift_shows_the_eraser_underside_to_cam2():
+def test_lift_shows_the_eraser_underside_to_cam2_and_is_judged_after_it_is_put_back():
     scene = build_scene("task6", 2)
-    robot = MujocoRobot(scene.world)
-    p = scene.world.object_pose("eraser").pos
-    result = robot.lift_to_camera((p[0], p[1], p[2] + 0.0125), closing_yaw(scene.world, "eraser"),
-                                  on_hold=lambda: goal_visibility(scene.world, scene.task.goal))
+    w, goal = scene.world, scene.task.goal
+    held = {}
+
+    def while_held(world):  # the verdict while the eraser is held still at cam2's hold point
+        b = world.data.body("eraser")
+        if (robot.held and "vis" not in held and np.linalg.norm(b.xipos - CAM2_HOLD_POINT) < 0.01
+                and np.linalg.norm(b.cvel) < 1e-3):
+            held["vis"] = goal_visibility(world, goal)
+
+    robot = MujocoRobot(w, on_step=while_held)
+    p = w.object_pose("eraser").pos
+    result = robot.lift_to_camera((p[0], p[1], p[2] + 0.0125), closing_yaw(w, "eraser"))
     assert result.ok, result.describe()
-    assert result.cam2 is not None
+    assert result.cam2 is not None and result.cam2.state is not None
     assert result.cam2.mask("eraser/text").sum() > 5000  # the text face fills a good part of cam2's image
-    assert result.details["on_hold"].visible
-    # and the eraser was put back down on the table, lying flat
-    scene.world.step(0.5)
-    assert scene.world.object_pose("eraser").pos[2] < 0.005
-    assert _up_tilt_deg(scene.world, "eraser") < 10
+    # the eraser was put back down on the table, lying flat
+    w.step(0.5)
+    assert w.object_pose("eraser").pos[2] < 0.005
+    assert _up_tilt_deg(w, "eraser") < 10
+    # judged now, the cam2 frame taken while held gets the verdict it got while held
+    now = w.snapshot()
+    after = goal_visibility(w, goal, result.cam2)
+    assert held["vis"].visible and after.visible
+    assert after.facing == held["vis"].facing and abs(after.fraction - held["vis"].fraction) < 0.02
+    assert abs(after.unoccluded_px - held["vis"].unoccluded_px) < 0.02 * held["vis"].unoccluded_px
+    assert w.snapshot().same_as(now)  # and the world is exactly as it was
+    assert w.object_pose("eraser").pos[2] < 0.005
 
 
 @pytest.mark.parametrize("roll", [0.0, 35.0, -35.0])

@@ -5,7 +5,7 @@ import pytest
 
 from zsip.errors import UnknownNameError, ZsipError
 from zsip.sim import objects as lib
-from zsip.sim.world import HOME_CAM1_POS, Placed, World
+from zsip.sim.world import ARM_JOINTS, FIRST_OBJECT_LABEL, FIXED_LABELS, HOME_CAM1_POS, HOME_JOINTS, Placed, World
 
 
 @pytest.fixture(scope="module")
@@ -47,6 +47,18 @@ def test_segmentation_names_the_scene_parts(world):
     seen = {frame.labels[i] for i in np.unique(frame.seg)}
     assert {"table", "marker", "eraser", "tin"} <= seen
     assert "eraser/text" in frame.labels  # a label of its own, though face down now
+
+
+def test_labels_start_with_the_fixed_ones_then_the_objects(world):
+    assert tuple(world.labels[:FIRST_OBJECT_LABEL]) == FIXED_LABELS
+    assert world.labels[FIRST_OBJECT_LABEL:FIRST_OBJECT_LABEL + 2] == ["eraser", "tin"]
+
+
+def test_arm_and_finger_qpos_addresses_are_public(world):
+    assert len(world.arm_qadr) == len(ARM_JOINTS) and len(world.finger_qadr) == 2
+    assert np.allclose(world.data.qpos[world.arm_qadr], HOME_JOINTS)
+    world.arm_qadr[:] = 0  # a copy: the world's own addresses stay
+    assert np.allclose(world.arm_joints, HOME_JOINTS)
 
 
 def test_cam2_sees_the_hold_point():

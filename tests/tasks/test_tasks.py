@@ -1,23 +1,77 @@
-"""The eight tasks: at rest as built, seeded, hidden at home, solvable in principle, judged right."""
+"""Every registered task (the paper's among them): at rest as built, seeded, hidden at home, solvable in principle,
+judged right."""
+
+import json
+import pkgutil
+import sys
 
 import numpy as np
 import pytest
 
+import zsip.tasks
 from zsip.errors import UnknownNameError, ZsipError
 from zsip.perception.grid import detect_marker
 from zsip.sim.world import MARKER_POS, MARKER_SIZE
+from zsip.tasks import base as task_base
 from zsip.tasks import build_scene, get_task, registry
+from zsip.tasks.base import Answer, Goal, OracleAnnotation, Task, closing_yaw, register, resolve
 from zsip.tasks.visibility import HIDDEN_FRACTION, goal_visibility
 
 TASKS = list(registry())
 SEEDS = (0, 7)
 
 
-def test_all_eight_tasks_are_registered_in_order():
-    assert TASKS == [f"task{i}" for i in range(1, 9)]
-    cats = {t: registry()[t].category for t in TASKS}
-    assert cats == {"task1": "push", "task2": "push", "task3": "push", "task4": "grasp", "task5": "grasp",
-                    "task6": "lift", "task7": "lift", "task8": "observe"}
+#: the paper's tasks: id -> (its Roman numeral in the paper, category)
+PAPER_TASKS = {"task1": ("I", "push"), "task2": ("II", "push"), "task3": ("III", "push"), "task4": ("IV", "grasp"),
+               "task5": ("V", "grasp"), "task6": ("VI", "lift"), "task7": ("VII", "lift"), "task8": ("VIII", "observe")}
+
+
+def test_the_papers_tasks_are_registered_in_the_papers_order():
+    reg = registry()
+    assert set(PAPER_TASKS) <= set(reg)
+    assert [t for t in reg if t in PAPER_TASKS] == list(PAPER_TASKS)
+    assert {t: (reg[t].paper_id, reg[t].category) for t in PAPER_TASKS} == PAPER_TASKS
+
+
+@pytest.mark.parametrize("tid", TASKS)
+def test_every_registered_task_keeps_the_contract(tid):
+    cls = registry()[tid]
+    assert issubclass(cls, Task) and cls.id == tid and isinstance(get_task(tid), cls)
+    assert cls.category in {"push", "grasp", "lift", "observe"} and cls.title and cls.query.strip()
+    assert cls.judged_on in {"answer", "state"}
+    assert cls.judged_on == "state" or cls.goal is not None  # an answer needs a goal to see
+    doc = sys.modules[cls.__module__].__doc__ or ""  # a task is one file: what it is, what is randomised, success
+    assert "Randomised" in doc and "Success" in doc, cls.__module__
+    paper_ids = [c.paper_id for c in registry().values() if c.paper_id is not None]
+    assert len(paper_ids) == len(set(paper_ids))
+
+
+def test_every_module_of_the_package_is_imported_whatever_its_name():
+    names = [m.name for m in pkgutil.iter_modules(zsip.tasks.__path__)]
+    assert {"base", "visibility", "snapshot", "task1"} <= set(names)
+    assert all(f"zsip.tasks.{n}" in sys.modules for n in names)
+
+
+def test_registry_keeps_the_order_of_registration_not_of_ids(monkeypatch):
+    monkeypatch.setattr(task_base, "_REGISTRY", dict(task_base._REGISTRY))
+
+    @register
+    class Aardvark(Task):  # an id without digits that sorts before every other: registered last, listed last
+        id = "aardvark"
+        title = "a throwaway task"
+        category = "observe"
+        query = "Is there an aardvark?"
+        answer = Answer("no")
+        goal = Goal("nothing")
+
+        def layout(self, rng, origin, yaw, info):
+            return []
+
+        def annotate(self, world, info):
+            return OracleAnnotation((), (0.0, 0.0, 0.0))
+
+    assert list(registry()) == [*TASKS, "aardvark"]
+    assert isinstance(get_task("aardvark"), Aardvark)
 
 
 @pytest.mark.parametrize("seed", SEEDS)
@@ -45,7 +99,7 @@ def test_same_seed_same_scene_other_seed_other_scene(tid):
 def test_goal_hidden_at_home_and_revealed_when_the_occluder_is_moved(tid, seed):
     scene = build_scene(tid, seed)
     task = scene.task
-    if task.goal is None:  # Task V: an instruction judged on the final state
+    if task.judged_on == "state":  # Task V: an instruction judged on the final state
         assert not scene.evaluate(None)
         task.reveal(scene)
         assert scene.evaluate(None)
@@ -104,6 +158,24 @@ def test_annotation_is_a_plausible_expert_solution(tid):
             assert abs(d[0] * r[1] - d[1] * r[0]) < 0.01
             assert 0.005 < step.start[2] < 0.06
     assert ann.steps[-1].kind == scene.task.category or tid == "task7"
+    assert all(getattr(step, "object", "camera") for step in ann.steps)  # a push, grasp or lift names its object
+    json.dumps(ann.to_dict())
+    assert [d["kind"] for d in ann.to_dict()["steps"]] == [step.kind for step in ann.steps]
+
+
+def test_scene_keeps_the_initial_poses_and_resolve_grasps_where_the_object_is_now():
+    scene = build_scene("task7", 1)
+    w = scene.world
+    assert set(scene.initial_poses) == set(w.objects)
+    assert all(np.allclose(scene.initial_poses[n].pos, p.pos) for n, p in w.object_poses().items())
+    push, lift = scene.annotation.steps
+    assert resolve(scene, push) is push and lift.grasp is None and lift.yaw is None
+    w.set_object_pose("eraser", (0.50, 0.10, 0.0))
+    ready = resolve(scene, lift)
+    assert np.allclose(ready.grasp, (0.50, 0.10, w.objects["eraser"].height / 2), atol=1e-6)
+    assert ready.yaw == pytest.approx(closing_yaw(w, "eraser")) and ready.object == "eraser"
+    assert scene.annotation.moved == {"eraser"}
+    assert registry()["task5"].judged_on == "state" and registry()["task1"].judged_on == "answer"
 
 
 def test_answers_accept_synonyms_and_reject_others():

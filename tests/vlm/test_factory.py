@@ -22,12 +22,12 @@ from zsip.vlm.openai_client import OpenAICompatibleVLM, OpenAIVLM
 
 FORMS = [
     "oracle", "openai:MODEL", "openai-compatible:MODEL@BASE_URL", "anthropic:MODEL", "gemini:MODEL",
-    "hf:PATH_OR_ID", "replay:FILE",
+    "hf:PATH_OR_ID", "replay:FILE", "files:DIR", "human",
 ]
 
 
 def test_accepted_forms_are_the_design_strings():
-    assert accepted_forms() == FORMS
+    assert sorted(accepted_forms()) == sorted(FORMS)  # the oracle's row comes from an entry point
 
 
 @pytest.mark.parametrize("spec", ["gpt4", "chatgpt:gpt-4o", "", "   ", "claude:claude-3"])
@@ -57,13 +57,17 @@ def test_openai_compatible_model_may_hold_colons(monkeypatch):
     assert vlm.settings.temperature == 0.0
 
 
-def test_oracle_until_registered(monkeypatch):
+def test_the_oracle_comes_from_an_entry_point_and_can_be_replaced(monkeypatch):
+    import importlib.metadata
+
+    eps = importlib.metadata.entry_points(group="zsip.vlm")
+    assert "oracle" in eps.names and eps["oracle"].value == "zsip.oracle:OracleVLM"
+    assert "oracle" in accepted_forms() and PROVIDERS["oracle"].constructor == "zsip.oracle:OracleVLM"
     monkeypatch.setitem(PROVIDERS, "oracle", PROVIDERS["oracle"])  # restored afterwards
-    # as if the simulator layer had not added zsip/vlm/oracle.py yet
-    monkeypatch.setitem(PROVIDERS, "oracle", replace(PROVIDERS["oracle"], constructor="zsip.vlm._no_oracle_here:OracleVLM"))
-    with pytest.raises(VLMSpecError) as ei:
+    # as if the package that declares it were missing
+    monkeypatch.setitem(PROVIDERS, "oracle", replace(PROVIDERS["oracle"], constructor="zsip._no_oracle_here:OracleVLM"))
+    with pytest.raises(VLMSpecError, match="zsip._no_oracle_here"):
         make_vlm("oracle")
-    assert "simulator" in str(ei.value) and "register_provider('oracle'" in str(ei.value)
 
     made = {}
 

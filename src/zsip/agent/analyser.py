@@ -9,9 +9,8 @@ from __future__ import annotations
 
 from zsip.agent.memory import Memory, prompt
 from zsip.agent.parsing import ACTIONS, AnalyserReply
+from zsip.agent.questions import AnalyserQuestion, Asked, Picture, ask
 from zsip.types import Observation
-from zsip.vlm.base import Message
-from zsip.vlm.structured import StructuredResult, call_structured_result
 
 
 def analyser_system_prompt(actions: tuple[str, ...] = ACTIONS) -> str:
@@ -24,29 +23,24 @@ def analyser_system_prompt(actions: tuple[str, ...] = ACTIONS) -> str:
     return prompt("analyser").replace("{actions}", acts) + "\n" + prompt("output").replace("{actions}", acts)
 
 
-def analyser_messages(vlm, query: str, obs: Observation, memory: Memory, t: int,
-                      actions: tuple[str, ...] = ACTIONS, examples: list | None = None) -> list[Message]:
-    """``examples`` (in-context: instruction texts and RGB images) go before the query."""
-    system = analyser_system_prompt(actions)
-    content: list = [x if isinstance(x, str) else vlm.encode_image(x) for x in (examples or [])]
-    content.append(f"Question / task: {query}")
+def analyser_question(query: str, obs: Observation, memory: Memory, t: int, actions: tuple[str, ...] = ACTIONS,
+                      examples: list | None = None) -> AnalyserQuestion:
+    """The analyser's question; ``examples`` (in-context: instruction texts and RGB images) go before the query."""
+    parts: list = [x if isinstance(x, str) else Picture("Example image:", x) for x in (examples or [])]
+    parts.append(f"Question / task: {query}")
     mem = memory.text(t)
     if mem:
-        content.append(mem)
-        content += [vlm.encode_image(img) for img in memory.images()]
-    content += ["Current image from the wrist camera:", vlm.encode_image(obs.cam1.rgb)]
+        earlier = memory.images()
+        parts += [mem, *(Picture(f"Wrist image of an earlier time step ({k + 1} of {len(earlier)}):", im)
+                         for k, im in enumerate(earlier))]
+    parts.append(Picture("Current image from the wrist camera:", obs.cam1.rgb))
     if obs.cam2 is not None:
-        content += ["Image from the second, fixed camera of the object the robot holds up to it (its underside):",
-                    vlm.encode_image(obs.cam2.rgb)]
-    return [Message.system(system), Message.user(*content)]
+        parts.append(Picture("Image from the second, fixed camera of the object the robot holds up to it "
+                             "(its underside):", obs.cam2.rgb))
+    return AnalyserQuestion(analyser_system_prompt(actions), tuple(parts), obs.cam1, query, tuple(actions), obs.cam2)
 
 
 def analyse(vlm, query: str, obs: Observation, memory: Memory, t: int, actions: tuple[str, ...] = ACTIONS,
-            max_reasks: int = 2, examples: list | None = None) -> StructuredResult[AnalyserReply]:
+            max_reasks: int = 2, examples: list | None = None) -> Asked[AnalyserReply]:
     """Ask the analyser; an action outside ``actions`` (a method's restriction) is re-asked."""
-    tell = getattr(vlm, "observe_context", None)
-    if tell:
-        tell(kind="analyse", frame=obs.cam1, cam2=obs.cam2, actions=actions)
-    msgs = analyser_messages(vlm, query, obs, memory, t, actions, examples)
-    return call_structured_result(vlm, msgs, AnalyserReply, valid_options={"action": list(actions)},
-                                  max_reasks=max_reasks)
+    return ask(vlm, analyser_question(query, obs, memory, t, actions, examples), max_reasks)

@@ -13,8 +13,6 @@ fruit" 0.93, "German language text" 0.84); wrong answers score at most 0.76
 
 from __future__ import annotations
 
-import numpy as np
-
 from zsip.tasks.base import Answer, normalise
 
 EMBEDDING_THRESHOLD = 0.80
@@ -25,13 +23,7 @@ def answer_matches(expected: Answer, reply: str | None, threshold: float = EMBED
         return False
     if expected.matches(reply):
         return True
-    from zsip.perception.segment import embed
+    from zsip.embedding import embed
 
     said = embed(normalise(reply))
     return any(float(said @ embed(normalise(a))) >= threshold for a in expected.accepted)
-
-
-def similarity(a: str, b: str) -> float:
-    from zsip.perception.segment import embed
-
-    return float(np.dot(embed(normalise(a)), embed(normalise(b))))

@@ -23,7 +23,7 @@ from zsip.agent.memory import Memory, MemoryConfig, StepState
 from zsip.agent.parsing import ACTIONS
 from zsip.agent.policy import PlannedAction, Policy, PolicyConfig, PolicyError
 from zsip.robot.base import MotionResult, Robot
-from zsip.types import Frame, Lift, MoveCamera, Observation, PickPlace, Push, StepRecord
+from zsip.types import EpisodeOutcome, Frame, Observation, StepRecord
 from zsip.vlm.errors import VLMError
 
 log = logging.getLogger(__name__)
@@ -44,37 +44,16 @@ class AgentConfig:
 
 
 @dataclass
-class AgentResult:
-    status: str  # resolved | max_steps | vlm_error
-    answer: str | None
-    steps: list[StepRecord]
-    memory: Memory
-    last_end_point: tuple[float, float, float] | None
-    error: str | None = None
+class AgentResult(EpisodeOutcome):
+    """The loop's outcome (status ``resolved``, ``max_steps`` or ``vlm_error``) with its memory."""
 
-
-def execute(robot: Robot, action, on_hold=None) -> MotionResult:
-    """Hand a planned action to the robot."""
-    if isinstance(action, Push):
-        return robot.push(action.start, action.end)
-    if isinstance(action, PickPlace):
-        return robot.pick_and_place(action.grasp, action.yaw, action.place)
-    if isinstance(action, Lift):
-        return robot.lift_to_camera(action.grasp, action.yaw, on_hold=on_hold)
-    if isinstance(action, MoveCamera):
-        return robot.move_camera(action.pose)
-    raise TypeError(f"not a robot action: {action!r}")
+    memory: Memory | None = None
 
 
 def _action_dict(planned: PlannedAction) -> dict:
-    a = planned.action
-    out: dict = {"kind": planned.kind, "detail": planned.detail, "target": planned.target_label,
-                 "choice": planned.choice.model_dump() if hasattr(planned.choice, "model_dump") else None}
-    if isinstance(a, MoveCamera):
-        out["pose"] = a.pose.to_dict()
-    else:
-        out.update({k: (list(v) if isinstance(v, tuple) else float(v)) for k, v in a.__dict__.items()})
-    return out
+    """The step record of a planned action: kind, memory's words, the target, the reply's choice, the 3-D action."""
+    return {**planned.action.to_dict(), "kind": planned.kind, "detail": planned.detail,
+            "target": planned.target_label, "choice": planned.choice}
 
 
 class Agent:
@@ -98,9 +77,8 @@ class Agent:
         """A reply that never parsed ends the episode, recorded with what the VLM said."""
         rec.outcome = f"the {role}'s reply could not be used: {exc}"
         rec.replies[role] = list(getattr(exc, "replies", None) or [])
-        records.append(rec)
-        self.on_step(rec)
-        return AgentResult("vlm_error", None, records, memory, last_end, str(exc))
+        self._finish(rec, records)
+        return AgentResult("vlm_error", None, records, last_end, str(exc), memory=memory)
 
     def run(self, query: str) -> AgentResult:
         cfg = self.config
@@ -108,7 +86,6 @@ class Agent:
         records: list[StepRecord] = []
         cam2: Frame | None = None
         last_end = None
-        tell_done = getattr(self.vlm, "action_done", None)
         for t in range(cfg.max_steps):
             obs = self.robot.observe()
             obs = Observation(obs.cam1, cam2, obs.joints)
@@ -118,59 +95,57 @@ class Agent:
                 rec.images["cam2"] = self.save_image(f"t{t}_cam2", cam2.rgb)
             rec.prompts["analyser"] = analyser_system_prompt(cfg.actions)
             try:
-                res = analyse(self.vlm, query, obs, memory, t, cfg.actions, cfg.max_reasks, examples=cfg.examples)
+                asked = analyse(self.vlm, query, obs, memory, t, cfg.actions, cfg.max_reasks, examples=cfg.examples)
             except VLMError as exc:
                 return self._vlm_error(rec, "analyser", exc, records, memory, last_end)
-            z = res.value
+            z = asked.answer
             rec.analysis = z.model_dump()
-            rec.replies["analyser"] = [r.text for r in res.replies]
+            rec.replies["analyser"] = asked.replies
             if z.output == "stop":
                 rec.outcome = f"answered: {z.answer}"
-                records.append(rec)
                 memory.append(StepState(t, z.thought, z.thought, z.target_object, None, image=obs.cam1.rgb))
-                self.on_step(rec)
-                return AgentResult("resolved", z.answer, records, memory, last_end)
+                self._finish(rec, records)
+                return AgentResult("resolved", z.answer, records, last_end, memory=memory)
             state = StepState(t, z.thought, z.thought, z.target_object, z.action, analysis=z.analysis_of_action,
                               image=obs.cam1.rgb, joints=obs.joints)
             try:
-                planned = self.policy.plan(z.action, z, obs, memory, query, t)
+                planned = self.policy.plan(z.action, z, obs, memory if cfg.use_memory else None, query, t)
             except PolicyError as exc:
-                state.outcome = f"{z.action} on {z.target_object!r} could not be prepared: {exc}"
-                rec.outcome = state.outcome
-                if cfg.use_memory:
-                    memory.append(state)
-                records.append(rec)
-                self.on_step(rec)
-                if tell_done:
-                    tell_done(False)
+                state.outcome = rec.outcome = f"{z.action} on {z.target_object!r} could not be prepared: {exc}"
+                cam2 = None
+                self._finish(rec, records, memory if cfg.use_memory else None, state)
                 continue
             except VLMError as exc:
                 return self._vlm_error(rec, "policy", exc, records, memory, last_end)
-            rec.prompts["policy"] = planned.prompt
-            rec.replies["policy"] = planned.replies
-            rec.action = _action_dict(planned)
-            for name, img in planned.eo.items():
-                rec.images[f"eo_{name}"] = self.save_image(f"t{t}_eo_{name}", img)
-            state.action_detail, state.annotated = planned.detail, next(iter(planned.eo.values()), None)
-            result = execute(self.robot, planned.action, on_hold=getattr(self.vlm, "on_hold", None))
-            rec.executed = result.ok
-            rec.outcome = f"{planned.detail}: {result.describe()}"
-            state.outcome, state.executed = rec.outcome, result.ok
-            if result.end_point is not None:
-                last_end = result.end_point
-            cam2 = result.cam2 if result.cam2 is not None else None
-            if cam2 is not None:
-                state.cam2 = cam2.rgb
-                rec.images["cam2_held"] = self.save_image(f"t{t}_cam2_held", cam2.rgb)
-            if tell_done:
-                tell_done(result.ok)
-            if planned.kind != "observe":
-                home = self.robot.home()
-                if not home.ok:
-                    state.outcome += f"; returning home failed: {home.reason}"
-            if cfg.use_memory:
-                memory.append(state)
-            records.append(rec)
-            self.on_step(rec)
-        return AgentResult("max_steps", None, records, memory, last_end)
+            result = self._execute(t, planned, rec, state)
+            last_end = result.end_point if result.end_point is not None else last_end
+            cam2 = result.cam2
+            self._finish(rec, records, memory if cfg.use_memory else None, state)
+        return AgentResult("max_steps", None, records, last_end, memory=memory)
 
+    def _execute(self, t: int, planned: PlannedAction, rec: StepRecord, state: StepState) -> MotionResult:
+        """Run the planned action on the robot; record it; back home after anything but a camera move."""
+        rec.prompts["policy"] = planned.prompt
+        rec.replies["policy"] = planned.replies
+        rec.action = _action_dict(planned)
+        for name, img in planned.eo.items():
+            rec.images[f"eo_{name}"] = self.save_image(f"t{t}_eo_{name}", img)
+        state.action_detail, state.annotated = planned.detail, next(iter(planned.eo.values()), None)
+        result = planned.action.run(self.robot)
+        rec.executed = state.executed = result.ok
+        rec.outcome = state.outcome = f"{planned.detail}: {result.describe()}"
+        if result.cam2 is not None:
+            state.cam2 = result.cam2.rgb
+            rec.images["cam2_held"] = self.save_image(f"t{t}_cam2_held", result.cam2.rgb)
+        if planned.kind != "observe":
+            home = self.robot.home()
+            if not home.ok:
+                state.outcome += f"; returning home failed: {home.reason}"
+        return result
+
+    def _finish(self, rec: StepRecord, records: list[StepRecord], memory: Memory | None = None,
+                state: StepState | None = None) -> None:
+        if memory is not None and state is not None:
+            memory.append(state)
+        records.append(rec)
+        self.on_step(rec)

@@ -93,12 +93,12 @@ class PushChoice(BaseModel):
     @field_validator("push_line", mode="before")
     @classmethod
     def _line(cls, v):
-        m = re.search(r"\b[PD]\s*(\d+)", str(v), re.I) or re.fullmatch(r"\s*(\d+)\s*", str(v))
+        m = re.search(r"\b[PD]\s*(\d+)", str(v), re.IGNORECASE) or re.fullmatch(r"\s*(\d+)\s*", str(v))
         return f"P{int(m.group(1))}" if m else v
 
 
 def _keypoint(v):
-    m = re.search(r"\bP\s*(\d+)", str(v), re.I) or re.fullmatch(r"\s*(\d+)\s*", str(v))
+    m = re.search(r"\bP\s*(\d+)", str(v), re.IGNORECASE) or re.fullmatch(r"\s*(\d+)\s*", str(v))
     return f"P{int(m.group(1))}" if m else v
 
 

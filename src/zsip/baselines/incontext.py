@@ -23,9 +23,8 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import BaseModel, Field
 
-from zsip.vlm.base import Message
+from zsip.baselines.methods import Method, register_method
 
 HELD_OUT_SEEDS = (1000, 1001)
 TOP_K = 3
@@ -43,42 +42,38 @@ class Example:
         return [f"Example {n}: {self.text}", self.image]
 
 
+WHY = {"push": "pushing the {phrase} along that line moves it off what it hides",
+       "grasp": "picking the {phrase} up and putting it down elsewhere uncovers what it hides",
+       "lift": "the {phrase}'s underside can only be seen when it is held up to the second camera",
+       "observe": "the occluder hides the goal from above; a view from elsewhere looks past it"}
+
+
 @functools.lru_cache(maxsize=64)
 def make_example(task: str, seed: int) -> Example:
-    """The demonstrator's first action of ``task``/``seed``, annotated as the policy would see it."""
-    from zsip.perception.enhanced import annotate
+    """The demonstrator's first action of ``task``/``seed``: ZS-IP's question for it, answered by the oracle."""
+    from zsip.agent.parsing import AnalyserReply
+    from zsip.agent.policy import ZSIP_HANDLERS, PlanStep, PolicyConfig
+    from zsip.agent.questions import ask
+    from zsip.oracle import OracleVLM
     from zsip.perception.segment import SimSegmenter
     from zsip.tasks import build_scene
-    from zsip.vlm.oracle import OracleVLM
+    from zsip.types import Observation
 
     scene = build_scene(task, seed)
-    world = scene.world
-    frame = world.render("cam1")
     step = scene.annotation.steps[0]
-    oracle = OracleVLM(noise=0.0).attach(scene)
-    target = getattr(step, "object", None)
-    phrase = oracle._phrase(target) if target else "camera"
-    if step.kind == "observe":
-        eo = annotate(frame.rgb, "cube", camera=frame.camera)
-        oracle.observe_context("observe", frame=frame, eo=eo)
-        choice = oracle._observe(noisy=False).split("\n", 1)[1].replace("\n", ", ")
-        why = "the occluder hides the goal from above; a tilted view from the side looks past it"
-    else:
-        mask = SimSegmenter.for_world(world).segment(frame, phrase)[0].mask
-        mode = "push" if step.kind == "push" else "grasp"
-        eo = annotate(frame.rgb, mode, mask=mask, camera=frame.camera, depth=frame.depth)
-        grid = annotate(frame.rgb, "grid", mask=mask, camera=frame.camera).grid if step.kind == "grasp" else None
-        oracle.observe_context(step.kind, frame=frame, eo=eo, grid=grid, target=target)
-        reply = oracle._push(False) if step.kind == "push" else oracle._keypoint(step.kind, False)
-        choice = ", ".join(line.split(":", 1)[1].strip() for line in reply.splitlines()[1:])
-        why = {"push": f"pushing the {phrase} along that line moves it off what it hides",
-               "grasp": f"picking the {phrase} up and putting it down elsewhere uncovers what it hides",
-               "lift": f"the {phrase}'s underside can only be seen when it is held up to the second camera"}[step.kind]
+    oracle = OracleVLM(scene=scene)
+    phrase = oracle.phrase(getattr(step, "object", None)) or "camera"
+    analysis = AnalyserReply(target_object=phrase, action=step.kind, output="go")
+    handler = next(h for h in ZSIP_HANDLERS if h.kind == step.kind)()
+    plan_step = PlanStep(oracle, SimSegmenter.for_world(scene.world), PolicyConfig(), analysis,
+                         Observation(scene.world.render("cam1")), None, scene.task.query, 0)
+    question, images, _ = handler.question(plan_step)
+    chosen = ask(oracle, question).value.model_dump(exclude={"thought"})
+    choice = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in chosen.items())
     text = (f"for the question \"{scene.task.query}\", the target object is the {phrase} and the action is "
-            f"{step.kind}: choose {choice}, because {why}.")
-    image = eo.image
-    world.close()
-    return Example(task, seed, step.kind, text, image)
+            f"{step.kind}: choose {choice}, because {WHY[step.kind].format(phrase=phrase)}.")
+    scene.world.close()
+    return Example(task, seed, step.kind, text, next(iter(images.values())))
 
 
 def fixed_examples(scene, vlm=None) -> list:
@@ -98,13 +93,6 @@ def example_bank() -> tuple[Example, ...]:
     return tuple(make_example(t, s) for t in registry() for s in HELD_OUT_SEEDS)
 
 
-class ExampleChoice(BaseModel):
-    """The VLM's pick among the retrieved examples."""
-
-    thought: str = Field("", title="Thought")
-    example: str = Field(title="Example")
-
-
 PICK_PROMPT = ("You are helping a robot that answers questions about a table top by retrieving worked examples "
                "(retrieval-augmented in-context generation). Below are candidate examples retrieved for the "
                "question. Pick the ONE example most relevant to answering it.\n"
@@ -113,7 +101,7 @@ PICK_PROMPT = ("You are helping a robot that answers questions about a table top
 
 def retrieve(query: str, k: int = TOP_K) -> list[Example]:
     """The ``k`` examples of the bank whose descriptions are nearest to ``query`` (cosine of embeddings)."""
-    from zsip.perception.segment import embed
+    from zsip.embedding import embed
 
     q = embed(query)
     bank = example_bank()
@@ -124,37 +112,22 @@ def retrieve(query: str, k: int = TOP_K) -> list[Example]:
 
 def retrieved_examples(scene, vlm) -> list:
     """zsip-raig: retrieve the top-K examples for the query, let the VLM pick one, return it in context."""
-    from zsip.vlm.structured import call_structured_result
+    from zsip.agent.questions import ExampleQuestion, Option, Picture, ask
 
     query = scene.task.query
     candidates = retrieve(query)
-    options = [str(n) for n in range(1, len(candidates) + 1)]
     content: list = [f"Question: {query}"]
+    options = []
     for n, ex in enumerate(candidates, start=1):
-        content += [f"Example {n}: {ex.text}", vlm.encode_image(ex.image)]
-    tell = getattr(vlm, "observe_context", None)
-    if tell:
-        tell(kind="raig", candidates=candidates)
-    msgs = [Message.system(PICK_PROMPT.replace("{options}", ", ".join(options))), Message.user(*content)]
-    res = call_structured_result(vlm, msgs, ExampleChoice, valid_options={"example": options})
-    chosen = candidates[int(res.value.example) - 1]
+        content += [f"Example {n}: {ex.text}", Picture(f"Example {n} image:", ex.image)]
+        options.append(Option(str(n), {"task": ex.task, "kind": ex.kind}, ex.text, n - 1))
+    system = PICK_PROMPT.replace("{options}", ", ".join(o.id for o in options))
+    chosen = candidates[ask(vlm, ExampleQuestion(system, tuple(content), None, tuple(options))).answer]
     return ["A worked example of how to choose an action, with its annotated image:", *chosen.parts(1),
             "Now the task at hand."]
 
 
-def _oracle_pick(oracle, noisy: bool) -> str:
-    """The oracle picks the retrieved example of the same task, else one with the expert's action kind."""
-    cands = oracle.ctx.extra.get("candidates", [])
-    kind = oracle.scene.annotation.steps[0].kind
-    scores = [0.0 if c.task == oracle.scene.task.id else (1.0 if c.kind == kind else 2.0) for c in cands]
-    i = oracle.pick(scores, noisy)
-    return f"- Thought: Example {i + 1} shows the same kind of situation.\n- Example: {i + 1}"
-
-
-def _register() -> None:
-    from zsip.vlm.oracle import register_answerer
-
-    register_answerer("raig", "retrieval-augmented in-context generation", _oracle_pick)
-
-
-_register()
+register_method(Method("zsip-incontext", "ZS-IP with two annotated worked examples before the query",
+                       examples=fixed_examples))
+register_method(Method("zsip-raig", "ZS-IP with retrieval-augmented in-context examples (top-K by embedding, "
+                       "VLM picks)", examples=retrieved_examples))

@@ -17,64 +17,62 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from zsip.agent.loop import AgentConfig
+from zsip.agent.policy import PolicyConfig
 from zsip.errors import UnknownNameError
 
 
 @dataclass(frozen=True)
 class Method:
+    """A method of the comparison: a named configuration of the loop, registered with :func:`register_method`.
+
+    ``policy`` builds the method's policy ``(vlm, segmenter, config)``; None is
+    ZS-IP's. ``examples(scene, vlm)`` gives in-context examples (texts and RGB
+    images) put before the query; None gives none.
+    """
+
     name: str
     description: str
     actions: tuple[str, ...] = ("push", "grasp", "lift", "observe")
     max_steps: int | None = None  # None: the run's --max-steps
     uses_vlm: bool = True
     use_memory: bool = True
-    #: "module:function" building the method's policy (vlm, segmenter, config) -> policy; None: ZS-IP's
-    policy: str | None = None
-    #: "module:function" giving in-context examples (scene, vlm) -> list of texts and RGB images; None: none
-    examples: str | None = None
+    policy: Callable | None = None
+    examples: Callable | None = None
     extra: dict = field(default_factory=dict)
 
     def agent_config(self, max_steps: int, scene=None, vlm=None) -> AgentConfig:
+        """The loop's configuration for one episode (the episode's seed seeds the method's own sampling)."""
         return AgentConfig(max_steps=self.max_steps or max_steps, actions=self.actions, use_memory=self.use_memory,
-                           make_policy=_load(self.policy) if self.policy else None,
-                           examples=_load(self.examples)(scene, vlm) if self.examples else [])
+                           make_policy=self.policy, policy=PolicyConfig(seed=scene.seed if scene is not None else 0),
+                           examples=self.examples(scene, vlm) if self.examples else [])
 
 
-def _load(ref: str):
-    import importlib
-
-    module, _, attr = ref.partition(":")
-    return getattr(importlib.import_module(module), attr)
+METHODS: dict[str, Method] = {}
 
 
-METHODS: dict[str, Method] = {
-    m.name: m
-    for m in (
-        Method("zsip", "ZS-IP: all four interaction modes, memory, Enhanced Observation"),
-        Method("zsip-observe", "ZS-IP with camera moves only", actions=("observe",)),
-        Method("zsip-push", "ZS-IP with pushes only", actions=("push",)),
-        Method("zsip-grasp", "ZS-IP with grasps only (pick-and-place, lift to cam2)", actions=("grasp", "lift")),
-        Method("zsip-incontext", "ZS-IP with two annotated worked examples before the query",
-               examples="zsip.baselines.incontext:fixed_examples"),
-        Method("zsip-raig", "ZS-IP with retrieval-augmented in-context examples (top-K by embedding, VLM picks)",
-               examples="zsip.baselines.incontext:retrieved_examples"),
-        Method("moka", "MOKA-style mark-based visual prompting: 5x5 image-anchored lettered tiles and keypoints "
-               "P1..P5, no memory, no camera moves", actions=("push", "grasp", "lift"), use_memory=False,
-               policy="zsip.baselines.moka:MokaPolicy"),
-        Method("pivot", "PIVOT-style iterative visual prompting (sampled, numbered candidates, refitted 3 times); "
-               "push, grasp, lift", actions=("push", "grasp", "lift"), policy="zsip.baselines.pivot:PivotPolicy"),
-        Method("pivot-active", "PIVOT-style with camera moves: push, grasp, lift and observe",
-               policy="zsip.baselines.pivot:PivotPolicy"),
-        Method("passive", "passive perception: answer from the first image, no action", actions=(), max_steps=1),
-        Method("expert", "the task's expert annotation executed by the robot, no VLM", uses_vlm=False),
-    )
-}
+def register_method(method: Method) -> Method:
+    """Make ``method`` available by its name (a method's file calls this once per method it defines)."""
+    if method.name in METHODS and METHODS[method.name] != method:
+        raise ValueError(f"two methods claim the name {method.name!r}")
+    METHODS[method.name] = method
+    return method
 
 
 def get_method(name: str) -> Method:
     if name not in METHODS:
         raise UnknownNameError("method", name, METHODS)
     return METHODS[name]
+
+
+for _m in (
+    Method("zsip", "ZS-IP: all four interaction modes, memory, Enhanced Observation"),
+    Method("zsip-observe", "ZS-IP with camera moves only", actions=("observe",)),
+    Method("zsip-push", "ZS-IP with pushes only", actions=("push",)),
+    Method("zsip-grasp", "ZS-IP with grasps only (pick-and-place, lift to cam2)", actions=("grasp", "lift")),
+    Method("passive", "passive perception: answer from the first image, no action", actions=(), max_steps=1),
+):
+    register_method(_m)

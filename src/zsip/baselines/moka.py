@@ -21,15 +21,9 @@ marks. This baseline follows it as far as the ZS-IP benchmark's actions go:
   and no memory: every step is asked afresh (``AgentConfig(use_memory=False)``).
 
 A tile or keypoint that was not offered is re-asked with the valid options.
-Importing this module teaches the oracle VLM its prompts (``moka-push``,
-``moka-grasp``, ``moka-lift``): it names the tile nearest (in pixels) to the
-expert's push start/end or place point and the keypoint nearest the expert's
-grasp point (or the object's centre). For a push, the pre-contact tile is the
-nearest whose centre is clear of objects (a fingertip started on the object
-would land on it) and the post-contact tile the one nearest the expert's end
-that keeps the push within 60 degrees of the expert's direction; with no
-expert push at this step it pushes across the object, away from the robot.
-``oracle.pick`` makes every choice, so oracle noise applies.
+Each decision is a typed question (:mod:`zsip.agent.questions.marks`): a tile
+means its centre in 3-D (on the push plane, or on the surface seen there for
+a place), a keypoint its grasp point and yaw.
 """
 
 from __future__ import annotations
@@ -40,38 +34,19 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from PIL import Image
-from pydantic import BaseModel, Field, field_validator
 
-from zsip.agent.policy import (
-    FIRST_OBJECT_LABEL,
-    PlannedAction,
-    Policy,
-    PolicyConfig,
-    PolicyError,
-    grasp_to_3d,
-    object_top,
-    push_height,
-)
-from zsip.errors import ZsipError
-from zsip.perception.geometry import deproject, point_on_plane
+from zsip.agent.policy import PlanStep, Policy, PolicyError, QuestionHandler
+from zsip.agent.questions import MokaGraspQuestion, MokaLiftQuestion, MokaPushQuestion, Option, Picture
+from zsip.agent.questions.zsip import keypoint_options
+from zsip.baselines.methods import Method, register_method
+from zsip.perception.geometry import point_on_plane
 from zsip.perception.keypoints import Keypoint, grasp_keypoints
-from zsip.perception.overlay import GRID_COLOUR, LabelPlacer, _text, draw_keypoints
-from zsip.types import Frame, Lift, Observation, PickPlace, Push
-from zsip.vlm.base import Message
-from zsip.vlm.oracle import register_answerer
-from zsip.vlm.structured import call_structured_result
+from zsip.perception.overlay import GRID_COLOUR, LabelPlacer, draw_keypoints, draw_label
+from zsip.perception.to3d import grasp_to_3d, object_top, push_height, surface_point
 
 COLUMNS = "ABCDE"
 ROWS = 5
 TILE_COLOUR = (255, 230, 80)
-
-#: phrases that identify each MOKA prompt (the oracle recognises the prompt by them)
-MARKERS = {
-    "push": "mark-based visual prompting (moka) for a push",
-    "grasp": "mark-based visual prompting (moka) for a pick-and-place",
-    "lift": "mark-based visual prompting (moka) for a lift to the second camera",
-}
-
 
 # ------------------------------------------------------------------ the tile grid
 @dataclass(frozen=True)
@@ -146,7 +121,7 @@ def draw_tiles(rgb: np.ndarray, tiles: TileGrid) -> np.ndarray:
     placer = LabelPlacer(out.shape)
     for name in tiles.names():
         x0, y0, _, _ = tiles.box(name)
-        _text(img, placer, (max(x0, 0.0), max(y0, 0.0)), name, TILE_COLOUR, size=14)
+        draw_label(img, placer, (max(x0, 0.0), max(y0, 0.0)), name, TILE_COLOUR, size=14)
     return np.asarray(img)
 
 
@@ -180,44 +155,9 @@ def mark(rgb: np.ndarray, mask: np.ndarray) -> MokaMarks:
     return MokaMarks(image, tiles, kps, np.asarray(mask, bool))
 
 
-# ------------------------------------------------------------------ replies
-def _tile(v):
-    m = re.search(r"\b([A-Za-z])\s*-?\s*(\d+)\b", str(v))
-    return f"{m.group(1).upper()}{int(m.group(2))}" if m else v
-
-
-def _kp(v):
-    m = re.search(r"\bP\s*(\d+)", str(v), re.IGNORECASE) or re.fullmatch(r"\s*(\d+)\s*", str(v))
-    return f"P{int(m.group(1))}" if m else v
-
-
-class MokaPushChoice(BaseModel):
-    thought: str = Field("", title="Thought")
-    pre_contact_tile: str = Field(title="Pre-contact tile")
-    post_contact_tile: str = Field(title="Post-contact tile")
-
-    _t = field_validator("pre_contact_tile", "post_contact_tile", mode="before")(classmethod(lambda cls, v: _tile(v)))
-
-
-class MokaGraspChoice(BaseModel):
-    thought: str = Field("", title="Thought")
-    keypoint: str = Field(title="Keypoint")
-    place_tile: str = Field(title="Place tile")
-
-    _k = field_validator("keypoint", mode="before")(classmethod(lambda cls, v: _kp(v)))
-    _t = field_validator("place_tile", mode="before")(classmethod(lambda cls, v: _tile(v)))
-
-
-class MokaLiftChoice(BaseModel):
-    thought: str = Field("", title="Thought")
-    keypoint: str = Field(title="Keypoint")
-
-    _k = field_validator("keypoint", mode="before")(classmethod(lambda cls, v: _kp(v)))
-
-
 # ------------------------------------------------------------------ prompts
 _COMMON = (
-    "You are the motion planner of a robot arm with a parallel gripper, using {marker}. "
+    "You are the motion planner of a robot arm with a parallel gripper, using mark-based visual prompting. "
     "The image from the robot's wrist camera is marked: a grid of 5 x 5 lettered tiles is drawn over the whole "
     "image (columns A to E from left to right, rows 1 to 5 from top to bottom; a tile is named by its column "
     "and row, for example C3), the target object is outlined in green, and candidate keypoints P1 to P5 are "
@@ -247,181 +187,77 @@ PROMPTS = {
 
 
 def moka_prompt(kind: str, marks: MokaMarks) -> str:
-    return (PROMPTS[kind].replace("{marker}", MARKERS[kind]).replace("{tiles}", ", ".join(marks.tile_options()))
+    return (PROMPTS[kind].replace("{tiles}", ", ".join(marks.tile_options()))
             .replace("{keypoints}", ", ".join(marks.keypoint_options())))
 
 
-# ------------------------------------------------------------------ geometry of choices
-def tile_to_plane(marks: MokaMarks, name: str, frame: Frame, z: float) -> tuple[float, float, float]:
-    try:
-        p = point_on_plane(marks.tiles.centre(name), frame.camera, z)
-    except ValueError as exc:
-        raise PolicyError(f"tile {name} does not meet the plane z = {z:.3f} m: {exc}") from exc
-    return (float(p[0]), float(p[1]), float(z))
+# ------------------------------------------------------------------ the handlers
+def _content(step: PlanStep, marks: MokaMarks) -> tuple:
+    """MOKA's user turn: the query and the analyser's reason, then the one marked image (no memory)."""
+    a = step.analysis
+    text = [f"Task / question: {step.query}", f"Current time step: {step.t}",
+            f"Target Object: {a.target_object or '-'}",
+            f"Why this action: {a.analysis_of_action or a.thought or '-'}"]
+    return ("\n".join(text), Picture("Marked image:", marks.image))
 
 
-def tile_place(marks: MokaMarks, name: str, frame: Frame) -> tuple[float, float, float]:
-    """The tile centre on the surface seen there (table, or a box's floor), as ``place_to_3d`` reads depth."""
-    px = marks.tiles.centre(name)
-    z = 0.0
-    if frame.depth is not None:
-        h, w = frame.depth.shape
-        x, y = int(round(px[0])), int(round(px[1]))
-        win = frame.depth[max(0, y - 2):y + 3, max(0, x - 2):x + 3]
-        win = win[np.isfinite(win)]
-        if 0 <= x < w and 0 <= y < h and win.size:
-            z = float(deproject(px, float(np.median(win)), frame.camera)[2])
-            z = max(0.0, z) if z < 0.15 else 0.0  # a reading off a tall object is not a place to put things
-    return tile_to_plane(marks, name, frame, z)
+def _tiles(marks: MokaMarks, point_of) -> tuple[Option, ...]:
+    """Every tile as an option whose meaning is ``point_of(tile centre pixel)`` (None where it meets no plane)."""
+    out = []
+    for name in marks.tiles.names():
+        c = marks.tiles.centre(name)
+        try:
+            p = tuple(float(v) for v in point_of(c))
+        except ValueError:
+            p = None
+        out.append(Option(name, p, f"tile {name}", 0, c))
+    return tuple(out)
 
 
-# ------------------------------------------------------------------ the policy
+class MokaLiftHandler(QuestionHandler):
+    kind = "lift"
+
+    def marks(self, step: PlanStep):
+        mask, label = step.target()
+        marks = mark(step.frame.rgb, mask)
+        grasps = [grasp_to_3d(kp.xy, kp.kind, step.frame, mask, step.config.inward_m) for kp in marks.keypoints]
+        return marks, label, keypoint_options(marks.keypoints, grasps, 0)
+
+    def question(self, step: PlanStep):
+        marks, label, kps = self.marks(step)
+        q = MokaLiftQuestion(moka_prompt(self.kind, marks), _content(step, marks), step.frame, label, kps)
+        return q, {"moka": marks.image}, label
+
+
+class MokaGraspHandler(MokaLiftHandler):
+    kind = "grasp"
+
+    def question(self, step: PlanStep):
+        marks, label, kps = self.marks(step)
+        tiles = _tiles(marks, lambda px: surface_point(step.frame, px))
+        q = MokaGraspQuestion(moka_prompt(self.kind, marks), _content(step, marks), step.frame, label, kps, tiles)
+        return q, {"moka": marks.image}, label
+
+
+class MokaPushHandler(QuestionHandler):
+    kind = "push"
+
+    def question(self, step: PlanStep):
+        mask, label = step.target()
+        marks = mark(step.frame.rgb, mask)
+        z = push_height(object_top(step.frame, mask))
+        tiles = _tiles(marks, lambda px: (*point_on_plane(px, step.frame.camera, z)[:2], z))
+        q = MokaPushQuestion(moka_prompt(self.kind, marks), _content(step, marks), step.frame, label, tiles)
+        return q, {"moka": marks.image}, label
+
+
 class MokaPolicy(Policy):
-    """MOKA's mark-based prompting as a ZS-IP policy: same ``plan`` signature, same :class:`PlannedAction`."""
+    """MOKA's mark-based prompting as a policy of the loop: push, grasp and lift; no camera moves."""
 
-    def __init__(self, vlm, segmenter, config: PolicyConfig | None = None):
-        super().__init__(vlm, segmenter, config)
-
-    def _moka_messages(self, system: str, query: str, analysis, t: int, marks: MokaMarks) -> list[Message]:
-        text = [f"Task / question: {query}", f"Current time step: {t}",
-                f"Target Object: {analysis.target_object or '-'}",
-                f"Why this action: {analysis.analysis_of_action or analysis.thought or '-'}"]
-        return [Message.system(system),
-                Message.user("\n".join(text), "Marked image:", self.vlm.encode_image(marks.image))]
-
-    def plan(self, kind: str, analysis, obs: Observation, memory, query: str, t: int) -> PlannedAction:
-        if kind == "observe":
-            raise PolicyError("MOKA offers no camera moves")
-        if kind not in PROMPTS:
-            raise PolicyError(f"MOKA offers no {kind!r} action")
-        frame = obs.cam1
-        cfg = self.config
-        mask, label = self._target(frame, analysis.target_object)
-        marks = mark(frame.rgb, mask)
-        tell = getattr(self.vlm, "observe_context", None)
-        if tell:
-            tell(kind=f"moka-{kind}", frame=frame, eo=marks, target=label)
-        system = moka_prompt(kind, marks)
-        msgs = self._moka_messages(system, query, analysis, t, marks)
-        tiles, kps = marks.tile_options(), marks.keypoint_options()
-        if kind == "push":
-            res = call_structured_result(self.vlm, msgs, MokaPushChoice, max_reasks=cfg.max_reasks,
-                                         valid_options={"pre_contact_tile": tiles, "post_contact_tile": tiles})
-            c = res.value
-            if c.pre_contact_tile == c.post_contact_tile:
-                raise PolicyError(f"the pre- and post-contact tiles are the same ({c.pre_contact_tile}): no push")
-            z = push_height(object_top(frame, mask))
-            action = Push(tile_to_plane(marks, c.pre_contact_tile, frame, z),
-                          tile_to_plane(marks, c.post_contact_tile, frame, z))
-            detail = f"push {c.pre_contact_tile} -> {c.post_contact_tile}"
-        else:
-            model = MokaGraspChoice if kind == "grasp" else MokaLiftChoice
-            options = {"keypoint": kps} | ({"place_tile": tiles} if kind == "grasp" else {})
-            res = call_structured_result(self.vlm, msgs, model, valid_options=options, max_reasks=cfg.max_reasks)
-            c = res.value
-            kp = marks.keypoint(c.keypoint)
-            grasp, yaw = grasp_to_3d(kp.xy, kp.kind, frame, mask, cfg.inward_m)
-            if kind == "grasp":
-                action = PickPlace(grasp, yaw, tile_place(marks, c.place_tile, frame))
-                detail = f"grasp {c.keypoint}, place {c.place_tile}"
-            else:
-                action = Lift(grasp, yaw)
-                detail = f"lift at {c.keypoint}"
-        return PlannedAction(kind, action, detail, c, {"moka": marks.image}, system,
-                             [r.text for r in res.replies], res.reasks, label)
+    name = "MOKA"
+    handlers = (MokaPushHandler, MokaGraspHandler, MokaLiftHandler)
 
 
-# ------------------------------------------------------------------ the oracle's answers
-def _pixel(frame: Frame, point) -> np.ndarray | None:
-    p = frame.camera.project(np.asarray(point, float)[:3])[0]
-    return p if np.all(np.isfinite(p)) else None
-
-
-def _on_object(frame: Frame, xy) -> bool:
-    """Whether pixel ``xy`` (or a pixel next to it) shows an object: a fingertip started there would land on it."""
-    if frame.seg is None:
-        return False
-    x, y = round(xy[0]), round(xy[1])
-    win = frame.seg[max(0, y - 6):y + 7, max(0, x - 6):x + 7]
-    return bool(win.size and (win >= FIRST_OBJECT_LABEL).any())
-
-
-def _nearest_tile(oracle, marks: MokaMarks, px, noisy: bool, exclude: str | None = None,
-                  free: bool = False, direction_from: str | None = None, direction=None) -> str:
-    """The offered tile nearest (pixels) to ``px``: ``free`` ones only where a fingertip must start clear of
-    objects; with ``direction_from``/``direction``, only tiles whose way from that tile keeps within 60 degrees
-    of ``direction`` (the rest stay as a last resort, behind a penalty)."""
-    names = marks.tiles.names()
-    scores = marks.tiles.distances(px)
-    for i, n in enumerate(names):
-        c = np.asarray(marks.tiles.centre(n))
-        if free and _on_object(oracle.ctx.frame, c):
-            scores[i] += 1e4
-        if direction_from is not None and direction is not None:
-            d = c - np.asarray(marks.tiles.centre(direction_from))
-            cos = float(d @ direction) / max(np.linalg.norm(d) * np.linalg.norm(direction), 1e-9)
-            if cos < 0.5:
-                scores[i] += 1e4
-    if exclude in names:
-        scores[names.index(exclude)] = float("inf")
-    return names[oracle.pick(scores, noisy)]
-
-
-def _target_pos(oracle) -> np.ndarray | None:
-    target = oracle.ctx.target
-    try:
-        return np.asarray(oracle.scene.world.object_pose(target).pos, float) if target else None
-    except ZsipError:  # a label the world does not know (a text face): fall back to the image
-        return None
-
-
-def _answer_push(oracle, noisy: bool) -> str:
-    marks, frame = oracle.ctx.eo, oracle.ctx.frame
-    step = oracle.expert_step()
-    start_px = end_px = None
-    if step.kind == "push":
-        start_px, end_px = _pixel(frame, step.start), _pixel(frame, step.end)
-    if start_px is None or end_px is None:  # no expert push now: across the object, away from the robot
-        pos = _target_pos(oracle)
-        if pos is not None:
-            start_px, end_px = _pixel(frame, pos - [0.06, 0, 0]), _pixel(frame, pos + [0.10, 0, 0])
-        if start_px is None or end_px is None:
-            ys, xs = np.nonzero(marks.mask)
-            c = np.array([xs.mean(), ys.mean()])
-            start_px, end_px = c + [0, marks.tiles.tile_h], c - [0, marks.tiles.tile_h]
-    pre = _nearest_tile(oracle, marks, start_px, noisy, free=True)
-    post = _nearest_tile(oracle, marks, end_px, noisy, exclude=pre, direction_from=pre,
-                         direction=np.subtract(end_px, start_px))
-    return (f"- Thought: Pushing from tile {pre} to tile {post} moves the target off what the question asks about.\n"
-            f"- Pre-contact tile: {pre}\n- Post-contact tile: {post}")
-
-
-def _answer_keypoint(oracle, noisy: bool, kind: str) -> str:
-    marks, frame = oracle.ctx.eo, oracle.ctx.frame
-    step = oracle.expert_step()
-    pos = _target_pos(oracle)
-    grasp = getattr(step, "grasp", None)
-    want = np.asarray(grasp if grasp is not None else pos, float)[:2] if (grasp is not None or pos is not None) else None
-    scores = []
-    for kp in marks.keypoints:
-        if want is None:
-            scores.append(0.0 if kp.kind == "centroid" else 1.0)
-            continue
-        g, _ = grasp_to_3d(kp.xy, kp.kind, frame, marks.mask)
-        scores.append(float(np.linalg.norm(np.asarray(g[:2]) - want)))
-    kp = marks.keypoints[oracle.pick(scores, noisy)]
-    lines = [f"- Thought: Keypoint P{kp.index} is a stable place to grasp the target.", f"- Keypoint: P{kp.index}"]
-    if kind == "grasp":
-        place = getattr(step, "place", None)
-        px = _pixel(frame, place) if place is not None else None
-        if px is None and pos is not None:  # away from where it was: 10 cm to the robot's right
-            px = _pixel(frame, pos - [0, 0.10, 0])
-        if px is None:
-            px = np.asarray(kp.xy) + [marks.tiles.tile_w, 0]
-        lines.append(f"- Place tile: {_nearest_tile(oracle, marks, px, noisy)}")
-    return "\n".join(lines)
-
-
-register_answerer("moka-push", MARKERS["push"], _answer_push)
-register_answerer("moka-grasp", MARKERS["grasp"], lambda oracle, noisy: _answer_keypoint(oracle, noisy, "grasp"))
-register_answerer("moka-lift", MARKERS["lift"], lambda oracle, noisy: _answer_keypoint(oracle, noisy, "lift"))
+register_method(Method("moka", "MOKA-style mark-based visual prompting: 5x5 image-anchored lettered tiles and "
+                       "keypoints P1..P5, no memory, no camera moves", actions=("push", "grasp", "lift"),
+                       use_memory=False, policy=MokaPolicy))

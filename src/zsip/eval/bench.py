@@ -7,17 +7,20 @@ already in it (one whose run crashed is tried again). An episode that raises
 is recorded with its error and the sweep goes on. Episodes run in a process
 pool by default (``workers`` processes, started with ``spawn`` so that no
 OpenGL state is shared), or as Ray tasks (``executor="ray"``, for a
-cluster) through the same function, so both give the same rows.
+cluster) through the same function, so both give the same rows. A VLM
+answered by a person (``human``, :data:`SERIAL_PROVIDERS`) runs one episode
+at a time in this process (workers 1), so the page keeps one URL.
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import os
 import traceback
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from itertools import product
 from multiprocessing import get_context
 from pathlib import Path
@@ -26,6 +29,9 @@ from zsip.errors import ZsipError
 from zsip.eval.records import json_default, prepare_dir
 
 EXECUTORS = ("process", "ray")
+#: VLM providers that answer one request at a time in this process (a person's page): one episode at a time
+SERIAL_PROVIDERS = ("human",)
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -141,6 +147,10 @@ def _append(path: Path, row: dict) -> None:
 def run_bench(cfg: BenchConfig, out: Path, progress: Callable[[dict, int, int], None] | None = None) -> list[dict]:
     """Run what is missing from ``out/results.jsonl``; returns all rows (old and new)."""
     validate(cfg)
+    serial = [v for v in cfg.vlms if v.partition(":")[0].strip().lower() in SERIAL_PROVIDERS]
+    if serial and (cfg.workers != 1 or cfg.executor != "process"):
+        log.warning("--vlm %s: one episode at a time in this process (workers 1, executor process)", serial[0])
+        cfg = replace(cfg, workers=1, executor="process")
     out = prepare_dir(out)
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=2))
     results = out / "results.jsonl"

@@ -1,50 +1,113 @@
-"""``report.html``: an episode as a page — images in order with thoughts, actions, outcomes, answer, metrics."""
+"""``report.html``: an episode as a page, from a Jinja2 template (``templates/report.html``).
+
+The page shows the task, the query, the answer against the expected one, the
+verdict, the method, the VLM and who answered (oracle, model, person, reader
+of request folders), the metrics, the animation and the final wrist image,
+then each step in order: the images the step's questions showed (the wrist
+image, the annotated Enhanced Observation, cam2), the analyser's reply (its
+fields and the raw text, re-asks included), the policy's reply, the action
+with its parameters, whether it executed, and its outcome; the system
+prompts are folded under each step. Every image and link points at a file
+inside the episode folder that exists (a missing file is named, not linked).
+The page needs no network: one HTML file with its own CSS, the images beside it.
+"""
 
 from __future__ import annotations
 
-import html
 import json
 from pathlib import Path
+from typing import Any
 
 from zsip.eval.records import json_default
 from zsip.types import Episode
 
+TEMPLATES = Path(__file__).with_name("templates")
+_ENV = None
 
-def _img(src: str | None, caption: str) -> str:
-    if not src:
-        return ""
-    return (f'<figure><img src="{html.escape(src)}" alt="{html.escape(caption)}">'
-            f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+#: the analyser's reply fields shown as a list, in this order
+ANALYSIS_FIELDS = (("objects", "Objects"), ("thought", "Thought"), ("target_object", "Target object"),
+                   ("analysis_of_action", "Analysis of action"), ("action", "Action"), ("output", "Output"),
+                   ("answer", "Answer"))
+
+
+def render_template(name: str, **ctx: Any) -> str:
+    """Render one of ``zsip/eval/templates`` (HTML autoescaped)."""
+    global _ENV
+    if _ENV is None:
+        import jinja2
+
+        _ENV = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)),
+                                  autoescape=jinja2.select_autoescape(["html"]), trim_blocks=True, lstrip_blocks=True)
+    return _ENV.get_template(name).render(**ctx)
+
+
+def _value(v: Any) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, (list, tuple)):
+        if all(isinstance(x, (int, float)) for x in v):
+            return "[" + ", ".join(f"{x:.3f}" if isinstance(x, float) else str(x) for x in v) + "]"
+        return ", ".join(_value(x) for x in v)
+    if isinstance(v, dict):
+        return json.dumps(v, default=json_default, ensure_ascii=False)
+    return str(v)
+
+
+def _image(out: Path, name: str, rel: str | None) -> dict[str, Any]:
+    ok = bool(rel) and (out / rel).is_file()
+    return {"name": name, "src": rel if ok else None, "missing": rel if rel and not ok else None}
+
+
+def step_view(out: Path, s: Any) -> dict[str, Any]:
+    """What the template shows of one step (a ``StepRecord`` or its JSON dict)."""
+    get = (lambda k, d=None: s.get(k, d)) if isinstance(s, dict) else (lambda k, d=None: getattr(s, k, d))
+    a = get("analysis") or {}
+    action = dict(get("action") or {})
+    choice = action.pop("choice", None)
+    detail = action.pop("detail", None)
+    kind = action.pop("kind", None)
+    analysis = [(label, _value(a[k])) for k, label in ANALYSIS_FIELDS if a.get(k) not in (None, "", [])]
+    analysis += [(k.replace("_", " ").capitalize(), _value(v)) for k, v in a.items()
+                 if k not in dict(ANALYSIS_FIELDS) and v not in (None, "", [])]
+    executed = bool(get("executed"))
+    if not get("action"):
+        state = "answered" if a.get("output") == "stop" or a.get("answer") else "no action"
+    else:
+        state = "executed" if executed else "failed"
+    return {
+        "t": get("t"),
+        "state": state,
+        "images": [_image(out, n, r) for n, r in (get("images") or {}).items()],
+        "analysis": analysis,
+        "action_kind": kind,
+        "action_detail": detail,
+        "action_params": [(k, _value(v)) for k, v in action.items() if v is not None],
+        "choice": [(k, _value(v)) for k, v in (choice or {}).items() if v not in (None, "")],
+        "outcome": get("outcome") or "",
+        "replies": [(role, list(r)) for role, r in (get("replies") or {}).items() if r],
+        "prompts": list((get("prompts") or {}).items()),
+    }
 
 
 def write_report(ep: Episode, out: Path, animation: str | None = None) -> Path:
-    status = "success" if ep.success else "failure"
-    rows = []
-    for s in ep.steps:
-        a = s.analysis or {}
-        figs = "".join(_img(src, name) for name, src in s.images.items())
-        facts = [("Thought", a.get("thought")), ("Target object", a.get("target_object")),
-                 ("Analysis of action", a.get("analysis_of_action")), ("Action", (s.action or {}).get("detail")),
-                 ("Outcome", s.outcome), ("Answer", a.get("answer"))]
-        dl = "".join(f"<dt>{k}</dt><dd>{html.escape(str(v))}</dd>" for k, v in facts if v)
-        replies = "".join(f"<details><summary>{html.escape(role)} replies ({len(r)})</summary><pre>"
-                          f"{html.escape(chr(10).join(r))}</pre></details>" for role, r in s.replies.items() if r)
-        rows.append(f'<section class="step"><h2>Step {s.t}{"" if s.executed or not s.action else " (failed)"}</h2>'
-                    f'<div class="figs">{figs}</div><dl>{dl}</dl>{replies}</section>')
-    metrics = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(json.dumps(v, default=json_default))}</td></tr>"
-                      for k, v in ep.metrics.items())
-    anim = _img(animation, "cam1 over the episode") if animation else ""
-    page = f"""<!doctype html><html><head><meta charset="utf-8"><title>{ep.task} seed {ep.seed}: {status}</title>
-<style>body{{font-family:sans-serif;max-width:1400px;margin:1em auto;padding:0 1em}}
-.figs{{display:flex;flex-wrap:wrap;gap:8px}} figure{{margin:0}} img{{max-width:420px;border:1px solid #ccc}}
-figcaption{{font-size:12px;color:#555}} dt{{font-weight:bold}} dd{{margin:0 0 .4em 1em}}
-.success{{color:#080}} .failure{{color:#b00}} table{{border-collapse:collapse}} th,td{{padding:2px 8px;text-align:left}}
-section.step{{border-top:1px solid #ddd;margin-top:1em}}</style></head><body>
-<h1>{html.escape(ep.task)} · seed {ep.seed} · <span class="{status}">{status}</span></h1>
-<p><b>Query:</b> {html.escape(ep.query)}<br><b>Answer:</b> {html.escape(str(ep.answer))} ·
-<b>expected:</b> {html.escape(ep.expected)} · <b>status:</b> {html.escape(ep.status)}<br>
-<b>Method:</b> {html.escape(ep.method)} · <b>VLM:</b> {html.escape(ep.vlm)}</p>
-{anim}<table>{metrics}</table>{''.join(rows)}</body></html>"""
-    path = Path(out) / "report.html"
-    path.write_text(page)
+    """Write ``out/report.html`` for ``ep`` (images referred to relative to ``out``)."""
+    from zsip.eval.summary import answered_by
+
+    out = Path(out)
+    metrics = [(k, _value(v)) for k, v in (ep.metrics or {}).items() if not isinstance(v, dict)]
+    nested = [(k, v) for k, v in (ep.metrics or {}).items() if isinstance(v, dict)]
+    extra = [_image(out, "cam1 over the episode", animation)] if animation else []
+    final = "images/final_cam1.png"
+    if (out / final).is_file():
+        extra.append(_image(out, "cam1 at the end", final))
+    page = render_template(
+        "report.html", ep=ep, status="success" if ep.success else "failure", answered_by=answered_by(ep.vlm),
+        metrics=metrics, nested=[(k, json.dumps(v, indent=1, default=json_default)) for k, v in nested],
+        extra=extra, steps=[step_view(out, s) for s in ep.steps],
+        files=[n for n in ("episode.json",) if (out / n).is_file()],
+    )
+    path = out / "report.html"
+    path.write_text(page, encoding="utf-8")
     return path

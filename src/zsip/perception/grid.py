@@ -17,6 +17,8 @@ import cv2
 import numpy as np
 
 from zsip.errors import ZsipError
+from zsip.sim.poses import observe_pose
+from zsip.types import Pose
 
 ARUCO_DICT = cv2.aruco.DICT_4X4_50
 
@@ -97,7 +99,7 @@ class TableGrid:
         self.T_base_marker = camera.T_base_cam @ marker.T_cam_marker
 
     @classmethod
-    def from_frame(cls, frame, spec: GridSpec = GridSpec()) -> "TableGrid":
+    def from_frame(cls, frame, spec: GridSpec = GridSpec()) -> TableGrid:
         """Detect the marker in ``frame`` (a zsip Frame) and anchor the grid on it."""
         found = detect_marker(frame.rgb, frame.camera.K, spec.marker_size_m, spec.marker_id)
         if found is None:
@@ -212,10 +214,8 @@ class ObserveCube:
         if choice.orient_x not in (0, 1, 2):
             raise ValueError(f"orient_x must be 0, 1 or 2 (roll 0, +35, -35 degrees), got {choice.orient_x}")
 
-    def camera_pose(self, choice: CubeChoice):
+    def camera_pose(self, choice: CubeChoice) -> Pose:
         """The cam1 optical-frame pose (base frame) of a cube choice."""
-        from zsip.robot.kinematics import observe_pose
-
         self.check(choice)
         point = self.grid.to_base(choice.vertex_x, choice.vertex_y, self.LAYERS_M[choice.vertex_z])
         return observe_pose(point, self.ROLLS_DEG[choice.orient_x], self.height)

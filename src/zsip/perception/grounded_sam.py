@@ -180,11 +180,6 @@ class GroundedSAMSegmenter:
     def loaded(self) -> bool:
         return self._det_model is not None and self._sam_model is not None
 
-    @property
-    def sam_kind(self) -> str:
-        """``"sam"`` or ``"sam2"``: which SAM the ``sam_id`` checkpoint is (known once loaded)."""
-        return self._sam_kind
-
     def load(self) -> GroundedSAMSegmenter:
         """Load both models now (otherwise the first :meth:`segment` does); raises :class:`ModelUnavailableError`."""
         with self._lock:

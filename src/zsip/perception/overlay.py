@@ -86,13 +86,15 @@ def _sprite(text: str, colour: tuple, size: int) -> Image.Image:
     return patch
 
 
-def _text(img: Image.Image, placer: LabelPlacer, anchor, text: str, colour, size: int = 15) -> None:
+def draw_label(img: Image.Image, placer: LabelPlacer, anchor, text: str, colour, size: int = 15) -> None:
+    """Draw ``text`` on ``img`` near ``anchor``, where ``placer`` finds room (shared by every method's marks)."""
     patch = _sprite(text, tuple(colour), size)
     x, y = placer.place(anchor, patch.size)
     img.paste(patch, (int(round(x)), int(round(y))), patch)
 
 
-def _pt(p) -> tuple[int, int]:
+def subpixel(p) -> tuple[int, int]:
+    """A float pixel as cv2's fixed-point point (use with ``shift=4``)."""
     return int(round(p[0] * 16)), int(round(p[1] * 16))  # 4 fractional bits for cv2's shift
 
 
@@ -108,14 +110,14 @@ def draw_pushlines(rgb: np.ndarray, lines: list[PushLine], mask: np.ndarray | No
     """Each line as an arrow P->D with its P and D labelled (the paper's Fig. 3)."""
     out = outline(rgb, mask) if mask is not None else np.ascontiguousarray(rgb.copy())
     for ln in lines:
-        cv2.arrowedLine(out, _pt(ln.start), _pt(ln.end), LINE_COLOUR, 2, cv2.LINE_AA, shift=4, tipLength=0.08)
-        cv2.circle(out, _pt(ln.start), 4 * 16, P_COLOUR, -1, cv2.LINE_AA, shift=4)
-        cv2.circle(out, _pt(ln.end), 4 * 16, D_COLOUR, -1, cv2.LINE_AA, shift=4)
+        cv2.arrowedLine(out, subpixel(ln.start), subpixel(ln.end), LINE_COLOUR, 2, cv2.LINE_AA, shift=4, tipLength=0.08)
+        cv2.circle(out, subpixel(ln.start), 4 * 16, P_COLOUR, -1, cv2.LINE_AA, shift=4)
+        cv2.circle(out, subpixel(ln.end), 4 * 16, D_COLOUR, -1, cv2.LINE_AA, shift=4)
     img = Image.fromarray(out)
     placer = LabelPlacer(out.shape, mask)
     for ln in lines:
-        _text(img, placer, ln.start, f"P{ln.index}", P_COLOUR)
-        _text(img, placer, ln.end, f"D{ln.index}", D_COLOUR)
+        draw_label(img, placer, ln.start, f"P{ln.index}", P_COLOUR)
+        draw_label(img, placer, ln.end, f"D{ln.index}", D_COLOUR)
     return np.asarray(img)
 
 
@@ -123,12 +125,12 @@ def draw_keypoints(rgb: np.ndarray, keypoints: list[Keypoint], mask: np.ndarray 
     """Each keypoint as a ringed dot labelled P1..P5."""
     out = outline(rgb, mask) if mask is not None else np.ascontiguousarray(rgb.copy())
     for kp in keypoints:
-        cv2.circle(out, _pt(kp.xy), 6 * 16, (0, 0, 0), 2, cv2.LINE_AA, shift=4)
-        cv2.circle(out, _pt(kp.xy), 4 * 16, KEY_COLOUR, -1, cv2.LINE_AA, shift=4)
+        cv2.circle(out, subpixel(kp.xy), 6 * 16, (0, 0, 0), 2, cv2.LINE_AA, shift=4)
+        cv2.circle(out, subpixel(kp.xy), 4 * 16, KEY_COLOUR, -1, cv2.LINE_AA, shift=4)
     img = Image.fromarray(out)
     placer = LabelPlacer(out.shape, mask)
     for kp in keypoints:
-        _text(img, placer, kp.xy, f"P{kp.index}", KEY_COLOUR)
+        draw_label(img, placer, kp.xy, f"P{kp.index}", KEY_COLOUR)
     return np.asarray(img)
 
 
@@ -142,7 +144,7 @@ def draw_grid(rgb: np.ndarray, grid: TableGrid, step: float = 1.0, labels: bool 
         for a, b in (((v, 0.0), (v, n)), ((0.0, v), (n, v))):
             pa, pb = grid.to_pixel(*a), grid.to_pixel(*b)
             if np.all(np.isfinite([*pa, *pb])):
-                cv2.line(out, _pt(pa), _pt(pb), GRID_COLOUR, 1, cv2.LINE_AA, shift=4)
+                cv2.line(out, subpixel(pa), subpixel(pb), GRID_COLOUR, 1, cv2.LINE_AA, shift=4)
     if not labels:
         return out
     img = Image.fromarray(out)
@@ -150,7 +152,7 @@ def draw_grid(rgb: np.ndarray, grid: TableGrid, step: float = 1.0, labels: bool 
     for gx, gy in grid.vertices(step):
         p = grid.to_pixel(gx, gy)
         if np.all(np.isfinite(p)) and 0 <= p[0] < out.shape[1] and 0 <= p[1] < out.shape[0]:
-            _text(img, placer, p, TableGrid.label(gx, gy), GRID_COLOUR, size=label_size)
+            draw_label(img, placer, p, TableGrid.label(gx, gy), GRID_COLOUR, size=label_size)
     return np.asarray(img)
 
 
@@ -164,11 +166,11 @@ def draw_cube(rgb: np.ndarray, cube: ObserveCube, avoid: np.ndarray | None = Non
             for a, b in (((v, 0.0), (v, n)), ((0.0, v), (n, v))):
                 pa, pb = cube.grid.to_pixel(*a, z), cube.grid.to_pixel(*b, z)
                 if np.all(np.isfinite([*pa, *pb])):
-                    cv2.line(out, _pt(pa), _pt(pb), colour, 2, cv2.LINE_AA, shift=4)
+                    cv2.line(out, subpixel(pa), subpixel(pb), colour, 2, cv2.LINE_AA, shift=4)
     img = Image.fromarray(out)
     placer = LabelPlacer(out.shape, avoid)
     for gx, gy in cube.vertices():
         p = cube.grid.to_pixel(gx, gy)
         if np.all(np.isfinite(p)) and 0 <= p[0] < out.shape[1] and 0 <= p[1] < out.shape[0]:
-            _text(img, placer, p, TableGrid.label(gx, gy), GRID_COLOUR, size=12)
+            draw_label(img, placer, p, TableGrid.label(gx, gy), GRID_COLOUR, size=12)
     return np.asarray(img)

@@ -108,6 +108,35 @@ def compute_pushlines(
     side where the pushed object meets fewer of them.
     """
     mask = check_mask(mask, MIN_PIXELS)
+    push_px, clearance_px = _lengths_px(mask, push_px, clearance_px, push_m, clearance_m, depth, camera)
+    f = mask_frame(mask)
+    h, w = mask.shape
+    reach = float(np.hypot(h, w)) + clearance_px + 2
+    obs_pts = None
+    if obstacles is not None:
+        oy, ox = np.nonzero(np.asarray(obstacles, bool) & ~mask)
+        obs_pts = np.column_stack([ox, oy]).astype(float)
+    away = f.centroid - np.array([(w - 1) / 2, (h - 1) / 2])  # from the image centre
+    if np.linalg.norm(away) < 1e-6:
+        away = np.array([1.0, -1.0])
+    lines: list[PushLine] = []
+    for reverse in ([False, True] if both_directions else [False]):
+        for axis, off_axis, offset, kind, name in _line_specs(f, edge_fraction):
+            along, across = (f.half_minor, f.half_major) if name == "minor" else (f.half_major, f.half_minor)
+            u = _orient(axis, f.centroid + off_axis * offset, along + push_px, across, obs_pts, away)
+            u = -u if reverse else u
+            contact = _entry(mask, f.centroid, off_axis * offset, u, reach)
+            if contact is None:
+                continue
+            start = contact - u * (np.ceil(clearance_px / 0.5) * 0.5)
+            end = contact + u * push_px
+            lines.append(PushLine(len(lines) + 1, (float(start[0]), float(start[1])), (float(end[0]), float(end[1])),
+                                  kind, (float(contact[0]), float(contact[1])), name))
+    return lines
+
+
+def _lengths_px(mask, push_px, clearance_px, push_m, clearance_m, depth, camera) -> tuple[float, float]:
+    """Push and clearance lengths in pixels: as given, else from metres at the mask's depth, else 60 and 25."""
     if (push_px is None or clearance_px is None) and depth is not None and camera is not None:
         vals = depth[mask & np.isfinite(depth)]
         z = float(np.median(vals)) if vals.size else 0.5
@@ -117,31 +146,12 @@ def compute_pushlines(
     clearance_px = 25.0 if clearance_px is None else float(clearance_px)
     if push_px <= 0 or clearance_px <= 0:
         raise ValueError(f"push and clearance lengths must be positive, got {push_px} px and {clearance_px} px")
-    f = mask_frame(mask)
-    h, w = mask.shape
-    centre = np.array([(w - 1) / 2, (h - 1) / 2])
-    reach = float(np.hypot(h, w)) + clearance_px + 2
+    return push_px, clearance_px
 
-    obs_pts = None
-    if obstacles is not None:
-        oy, ox = np.nonzero(np.asarray(obstacles, bool) & ~mask)
-        obs_pts = np.column_stack([ox, oy]).astype(float)
 
-    def oriented(u: np.ndarray, origin: np.ndarray, half_along: float, half_across: float) -> np.ndarray:
-        if obs_pts is not None and len(obs_pts):
-            rel = obs_pts - origin
-            t, side = rel @ u, np.abs(rel @ np.array([-u[1], u[0]]))
-            lane = side < half_across + 10
-            ahead = int((lane & (t > 0) & (t < half_along + push_px)).sum())
-            behind = int((lane & (t < 0) & (t > -half_along - push_px)).sum())
-            if ahead != behind:
-                return u if ahead < behind else -u
-        away = f.centroid - centre
-        if np.linalg.norm(away) < 1e-6:
-            away = np.array([1.0, -1.0])
-        return u if u @ away >= 0 else -u
-
-    specs = [  # (axis the push runs along, offset axis, offset, kind, name)
+def _line_specs(f: MaskFrame, edge_fraction: float) -> list[tuple[np.ndarray, np.ndarray, float, str, str]]:
+    """The six lines as (axis the push runs along, offset axis, offset, kind, name of the push axis)."""
+    return [
         (f.minor, f.major, 0.0, "principal", "minor"),
         (f.major, f.minor, 0.0, "principal", "major"),
         (f.minor, f.major, +edge_fraction * f.half_major, "edge", "minor"),
@@ -149,25 +159,30 @@ def compute_pushlines(
         (f.major, f.minor, +edge_fraction * f.half_minor, "edge", "major"),
         (f.major, f.minor, -edge_fraction * f.half_minor, "edge", "major"),
     ]
-    directions = [False, True] if both_directions else [False]
-    lines: list[PushLine] = []
-    for reverse in directions:
-        for axis, off_axis, offset, kind, name in specs:
-            along, across = (f.half_minor, f.half_major) if name == "minor" else (f.half_major, f.half_minor)
-            u = oriented(axis, f.centroid + off_axis * offset, along, across)
-            if reverse:
-                u = -u
-            t_in, origin = None, f.centroid
-            for shrink in (1.0, 0.75, 0.5, 0.25, 0.0):  # a concave mask may not reach the edge offset
-                origin = f.centroid + off_axis * offset * shrink
-                t_in = _march(mask, origin, u, reach)
-                if t_in is not None:
-                    break
-            if t_in is None:
-                continue
-            contact = origin + t_in * u
-            start = contact - u * (np.ceil(clearance_px / 0.5) * 0.5)
-            end = contact + u * push_px
-            lines.append(PushLine(len(lines) + 1, (float(start[0]), float(start[1])), (float(end[0]), float(end[1])),
-                                  kind, (float(contact[0]), float(contact[1])), name))
-    return lines
+
+
+def _orient(u: np.ndarray, origin: np.ndarray, reach: float, half_across: float, obs_pts: np.ndarray | None,
+            away: np.ndarray) -> np.ndarray:
+    """``u`` or ``-u``: towards fewer obstacle pixels within ``reach`` in the object's lane, else along ``away``."""
+    if obs_pts is not None and len(obs_pts):
+        rel = obs_pts - origin
+        t, side = rel @ u, np.abs(rel @ np.array([-u[1], u[0]]))
+        lane = side < half_across + 10
+        ahead = int((lane & (t > 0) & (t < reach)).sum())
+        behind = int((lane & (t < 0) & (t > -reach)).sum())
+        if ahead != behind:
+            return u if ahead < behind else -u
+    return u if u @ away >= 0 else -u
+
+
+def _entry(mask: np.ndarray, centroid: np.ndarray, offset: np.ndarray, u: np.ndarray, reach: float) -> np.ndarray | None:
+    """Where the line through ``centroid + offset`` along ``u`` first meets the mask; None if it never does.
+
+    A concave mask may not reach the full edge offset: it is shrunk towards the centroid until the line meets it.
+    """
+    for shrink in (1.0, 0.75, 0.5, 0.25, 0.0):
+        origin = centroid + offset * shrink
+        t_in = _march(mask, origin, u, reach)
+        if t_in is not None:
+            return origin + t_in * u
+    return None

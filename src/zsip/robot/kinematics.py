@@ -1,24 +1,23 @@
-"""Inverse kinematics (mink) and the hand and camera orientations the primitives use.
+"""Inverse kinematics (mink) and the hand orientations the primitives use.
 
 Frames: the TCP site sits between the fingertip pads; its z axis points out
 of the hand along the fingers and its y axis is the fingers' closing axis.
 A top-down grasp with yaw ``psi`` has z = -z_base and y = (cos psi, sin psi, 0).
 Camera poses are OpenCV optical frames (z forward, y down); the cam1 site is
-MuJoCo's camera frame (z backward, y up), so the two differ by diag(1, -1, -1).
+MuJoCo's camera frame (z backward, y up), so the two differ by
+``zsip.sim.poses.CV_TO_MJ``. The camera poses the primitives are sent to
+(``look_at_pose``, ``observe_pose``) are made in :mod:`zsip.sim.poses`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
 from zsip.extras import require
 from zsip.sim.world import HOME_JOINTS, panda_model
-from zsip.types import Pose
 
-CV_TO_MJ = np.diag([1.0, -1.0, -1.0])
 ARM_LOWER = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973])
 ARM_UPPER = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973])
 
@@ -35,45 +34,11 @@ def closest_equivalent_yaw(yaw: float) -> float:
     return float((yaw + np.pi / 2) % np.pi - np.pi / 2)
 
 
-def rot_to_quat(R: np.ndarray) -> tuple[float, float, float, float]:
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
-    return tuple(float(v) for v in q)
-
-
 def pose_matrix(pos, R) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = R
     T[:3, 3] = pos
     return T
-
-
-def look_at_pose(position, target, up_hint=(1.0, 0.0, 0.0)) -> Pose:
-    """Optical-frame pose of a camera at ``position`` looking at ``target``, image top towards ``up_hint``."""
-    z = np.subtract(target, position).astype(float)
-    z /= np.linalg.norm(z)
-    up = np.asarray(up_hint, float)
-    y = -(up - (up @ z) * z)  # image y points down, away from the hint
-    if np.linalg.norm(y) < 1e-6:
-        y = -(np.array([0.0, 1.0, 0.0]) - z[1] * z)
-    y /= np.linalg.norm(y)
-    x = np.cross(y, z)
-    return Pose(tuple(float(v) for v in position), rot_to_quat(np.column_stack([x, y, z])))
-
-
-def observe_pose(point, roll_deg: float = 0.0, height: float = 0.35) -> Pose:
-    """The paper's observe mode: cam1 ``height`` above ``point``, looking down, rolled about its x axis.
-
-    Roll +35 tilts the view towards the base of the table (the robot), -35
-    towards its top (the far side); at 0 the view is the home view's.
-    """
-    a = np.radians(roll_deg)
-    # home optical frame: x = -y_base, y = -x_base, z = -z_base; roll about x tilts z within the x-z plane
-    z = np.array([-np.sin(a), 0.0, -np.cos(a)])
-    x = np.array([0.0, -1.0, 0.0])
-    y = np.cross(z, x)
-    pos = np.asarray(point, float) + [0.0, 0.0, height]
-    return Pose(tuple(float(v) for v in pos), rot_to_quat(np.column_stack([x, y, z])))
 
 
 @dataclass
@@ -141,8 +106,3 @@ class PandaIK:
             if best is None or res.position_error < best.position_error:
                 best = res
         return best
-
-    def fk(self, q, site: str = "tcp") -> np.ndarray:
-        """Pose (4x4) of ``site`` at arm joints ``q``."""
-        self.config.update(self._q9(q))
-        return np.asarray(self.config.get_transform_frame_to_world(site, "site").as_matrix())

@@ -28,8 +28,9 @@ import mujoco
 import numpy as np
 
 from zsip.robot.base import Failure, MotionResult, SafetyLimits
-from zsip.robot.kinematics import CV_TO_MJ, PandaIK, closest_equivalent_yaw, pose_matrix, top_down
+from zsip.robot.kinematics import PandaIK, closest_equivalent_yaw, pose_matrix, top_down
 from zsip.robot.planner import CollisionChecker, JointPlanner, time_parameterise
+from zsip.sim.poses import CV_TO_MJ, angle_between, axis_angle, rotation_between
 from zsip.sim.world import CAM2_HOLD_POINT, CAM2_POS, HOME_JOINTS, World
 from zsip.types import Observation, Pose
 
@@ -53,13 +54,13 @@ class MujocoRobot:
         self.model, self.data = world.model, world.data
         self.limits = limits or SafetyLimits()
         self.ik = PandaIK()
-        self.checker = CollisionChecker(self.model, world._arm_qadr, self.limits.clearance)
+        self.checker = CollisionChecker(self.model, world.arm_qadr, self.limits.clearance)
         self.planner = JointPlanner(self.checker, timeout_s=planning_timeout_s)
         self.on_step = on_step
         self._tcp = self.model.site("panda/tcp").id
         self._cam = self.model.site("panda/cam1_site").id
         self._fingers = {self.model.body("panda/left_finger").id, self.model.body("panda/right_finger").id}
-        self._finger_qadr = world._finger_qadr
+        self._finger_qadr = world.finger_qadr
         self._path = 0.0
         self._last_tcp = self.data.site_xpos[self._tcp].copy()
         self.held: str | None = None
@@ -78,13 +79,6 @@ class MujocoRobot:
 
     def tcp_pose(self) -> np.ndarray:
         return pose_matrix(self.data.site_xpos[self._tcp], self.data.site_xmat[self._tcp].reshape(3, 3))
-
-    def camera_pose(self) -> Pose:
-        """cam1's optical frame now."""
-        T = self.world.camera_info("cam1").T_base_cam
-        from zsip.robot.kinematics import rot_to_quat
-
-        return Pose(tuple(float(v) for v in T[:3, 3]), rot_to_quat(T[:3, :3]))
 
     def observe(self, with_cam2: bool = False) -> Observation:
         return Observation(self.world.render("cam1"), self.world.render("cam2", depth=False) if with_cam2 else None,
@@ -245,7 +239,7 @@ class MujocoRobot:
         if failure is None:
             got = self.world.camera_info("cam1").T_base_cam
             dp = float(np.linalg.norm(got[:3, 3] - T[:3, 3]))
-            da = float(np.degrees(np.arccos(np.clip((np.trace(got[:3, :3].T @ T[:3, :3]) - 1) / 2, -1, 1))))
+            da = float(np.degrees(angle_between(got[:3, :3], T[:3, :3])))
             if dp > 0.01 or da > 3.0:
                 failure, reason = Failure.EXECUTION_FAILED, f"camera ended {dp * 1000:.0f} mm / {da:.1f} deg off"
         return self._result("move_camera", s0, t0, failure, reason,
@@ -348,11 +342,11 @@ class MujocoRobot:
                             details={"object": body})
 
 
-    def lift_to_camera(self, grasp, yaw: float, on_hold: Callable[[], object] | None = None) -> MotionResult:
+    def lift_to_camera(self, grasp, yaw: float) -> MotionResult:
         """Grasp, show the face that was down to cam2 at its hold point, take cam2's image, put the object back.
 
-        ``on_hold`` is called while the object is held still in front of cam2
-        (its return value lands in ``details["on_hold"]``).
+        The cam2 frame (``result.cam2``) carries the simulator's state while
+        held (``frame.state``), so it can be judged after the object is back.
         """
         t0, s0 = self.data.time, self._path
         failure, reason, R, z_grasp = self._grasp(grasp, yaw)
@@ -362,47 +356,29 @@ class MujocoRobot:
         spot = self.data.site_xpos[self._tcp].copy()
         d = np.subtract(CAM2_POS, CAM2_HOLD_POINT)
         d /= np.linalg.norm(d)
-        R_turn = _rotation_between(np.array([0.0, 0.0, -1.0]), d)
+        R_turn = rotation_between(np.array([0.0, 0.0, -1.0]), d)
         b = self.data.body(body)
         T_tcp_obj = np.linalg.inv(self.tcp_pose()) @ pose_matrix(b.xipos, b.xmat.reshape(3, 3))
         failure, reason = Failure.UNREACHABLE, "no way to hold it up to cam2"
         for flip in (0.0, np.pi):  # face upright first; upside down if the wrist cannot
-            R_hold = _axis_angle(d, flip) @ R_turn @ R
+            R_hold = axis_angle(d, flip) @ R_turn @ R
             tcp = np.asarray(CAM2_HOLD_POINT) - R_hold @ T_tcp_obj[:3, 3]
             failure, reason = self._goto_pose(tcp, R_hold)
             if failure is None:
                 break
         cam2 = None
         end_point = None
-        held_info = None
         if failure is None:
             self._step(int(0.5 / self.model.opt.timestep))  # hold still for the picture
             cam2 = self.world.render("cam2", depth=False)
             end_point = tuple(float(v) for v in self.data.body(body).xipos)
-            held_info = on_hold() if on_hold is not None else None
         back = self._goto_pose(spot, R)
         if back[0] is None:
             self._line(spot * [1, 1, 0] + [0, 0, z_grasp + 0.004], R, MOVE_SPEED)
         self._release()
         self._line(self.data.site_xpos[self._tcp] + [0, 0, APPROACH], R, MOVE_SPEED)
         return self._result("lift_to_camera", s0, t0, failure, reason, end_point=end_point, cam2=cam2,
-                            details={"object": body, "on_hold": held_info})
-
-
-def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The rotation taking unit vector ``a`` onto ``b`` about their common perpendicular."""
-    v = np.cross(a, b)
-    c = float(a @ b)
-    if np.linalg.norm(v) < 1e-9:
-        return np.eye(3) if c > 0 else _axis_angle(np.array([1.0, 0.0, 0.0]), np.pi)
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx / (1 + c)
-
-
-def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
-    axis = np.asarray(axis, float) / np.linalg.norm(axis)
-    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+                            details={"object": body})
 
 
 def _fmt(p) -> str:

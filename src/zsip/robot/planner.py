@@ -95,7 +95,7 @@ class CollisionChecker:
             T_obj[:3, :3] = d.xmat[self.hand_body].reshape(3, 3)
             T_obj[:3, 3] = d.xpos[self.hand_body]
             T_obj = T_obj @ T
-            quat = np.zeros(4)
+            quat = np.zeros(4)  # MuJoCo's own conversion: this runs per checked state, ~100x cheaper than scipy's
             mujoco.mju_mat2Quat(quat, T_obj[:3, :3].ravel())
             d.qpos[adr : adr + 3] = T_obj[:3, 3]
             d.qpos[adr + 3 : adr + 7] = quat

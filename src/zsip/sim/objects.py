@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from zsip.sim import textures
+from zsip.sim.poses import quat_about, yaw_quat
 
 
 @dataclass(frozen=True)
@@ -44,7 +45,6 @@ class ObjectSpec:
     height: float  # m, top of the object above its body origin
     friction: float = 0.8
     static: bool = False  # fixed to the table (a taped sheet, the marker)
-    graspable: bool = True
 
 
 def _rgb(r: int, g: int, b: int, a: float = 1.0) -> tuple[float, float, float, float]:
@@ -113,7 +113,7 @@ def screw(name: str = "screw") -> ObjectSpec:
     tilt = np.arctan((r_head - r_shaft) / (t_head / 2 + 2 * l_shaft))
     ax = np.array([np.cos(tilt), 0.0, -np.sin(tilt)])  # head -> tip, dipping down
     ang = np.pi / 2 + tilt  # rotation about y taking the cylinder axis z onto ax
-    q = (float(np.cos(ang / 2)), 0.0, float(np.sin(ang / 2)), 0.0)
+    q = quat_about((0.0, 1.0, 0.0), ang)
     head_c = np.array([-l_shaft, 0.0, r_head * np.cos(tilt)])
     shaft_c = head_c + ax * (t_head / 2 + l_shaft)
     parts = (
@@ -188,7 +188,7 @@ def paper_sheet(text: str, name: str = "paper", text_size=(0.045, 0.022)) -> Obj
              label="text", face_normal=(0.0, 0.0, 1.0)),
     )
     return ObjectSpec(name, "sheet of paper, white paper with printed text", parts, 0.005, T + patch,
-                      static=True, graspable=False)
+                      static=True)
 
 
 def green_structure(name: str = "green_structure") -> ObjectSpec:
@@ -211,7 +211,7 @@ def cardboard_box(name: str = "cardboard_box", inner=(0.20, 0.15), height=0.06, 
         parts.append(Part("box", (wall / 2, Wi / 2 + wall, hz), (sx * (Li + wall) / 2, 0, hz), rgba=CARDBOARD))
     for sy in (-1, 1):
         parts.append(Part("box", (Li / 2, wall / 2, hz), (0, sy * (Wi + wall) / 2, hz), rgba=CARDBOARD))
-    return ObjectSpec(name, "open cardboard box, brown carton", tuple(parts), 0.2, height, graspable=False)
+    return ObjectSpec(name, "open cardboard box, brown carton", tuple(parts), 0.2, height)
 
 
 def cup(name: str = "cup", radius: float = 0.042, height: float = 0.065, wall: float = 0.004, n: int = 20) -> ObjectSpec:
@@ -221,12 +221,12 @@ def cup(name: str = "cup", radius: float = 0.042, height: float = 0.065, wall: f
     for k in range(n):
         a = 2 * np.pi * k / n
         c = (radius - wall / 2) * np.array([np.cos(a), np.sin(a)])
-        q = (float(np.cos(a / 2)), 0.0, 0.0, float(np.sin(a / 2)))
+        q = yaw_quat(a)
         # staves stand on the floor disc, so only the disc touches the table (4 contacts, not 4 per stave)
         hz = (height - wall) / 2
         parts.append(Part("box", (wall / 2, stave, hz), (c[0], c[1], wall + hz), q, rgba=WHITE))
     parts.append(Part("box", (0.006, 0.004, 0.02), (0, -(radius + 0.006), height * 0.55), rgba=WHITE))
-    return ObjectSpec(name, "white cup, mug", tuple(parts), 0.18, height, graspable=False)
+    return ObjectSpec(name, "white cup, mug", tuple(parts), 0.18, height)
 
 
 def strawberry(name: str = "strawberry") -> ObjectSpec:
@@ -262,5 +262,4 @@ def aruco_marker(marker_id: int = 0, size: float = 0.08, border: float = 0.01, n
         0.002,
         T,
         static=True,
-        graspable=False,
     )

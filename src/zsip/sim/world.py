@@ -29,6 +29,8 @@ process and copied for each build.
 from __future__ import annotations
 
 import functools
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import mujoco  # the zsip package chose the OpenGL back end (MUJOCO_GL) before this import
@@ -37,6 +39,7 @@ import numpy as np
 from zsip.errors import UnknownNameError, ZsipError
 from zsip.sim import objects as lib
 from zsip.sim.assets import panda_dir
+from zsip.sim.poses import CV_TO_MJ, mujoco_camera_quat, yaw_quat
 from zsip.types import CameraInfo, Frame, Pose
 
 #: Panda arm joints at the home pose: gripper straight down, cam1 0.50 m above
@@ -63,6 +66,11 @@ TABLE_X = (-0.20, 1.00)
 TABLE_Y = (-0.65, 0.65)
 TABLE_FRICTION = 0.6
 
+#: the segmentation labels every scene starts with; objects and their labelled parts follow
+FIXED_LABELS = ("background", "table", "robot", "marker")
+#: segmentation label index of the first object: lower indices are :data:`FIXED_LABELS`
+FIRST_OBJECT_LABEL = len(FIXED_LABELS)
+
 PANDA_BODIES = ("link1", "link2", "link3", "link4", "link5", "link6", "link7", "hand", "left_finger", "right_finger")
 ARM_JOINTS = tuple(f"panda/joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda/finger_joint1", "panda/finger_joint2")
@@ -70,6 +78,21 @@ FINGER_JOINTS = ("panda/finger_joint1", "panda/finger_joint2")
 CONTACT_SOLREF = (0.004, 1.0)
 CONTACT_CONDIM = 4
 GRIPPER_KP = 1000.0
+
+
+#: what a snapshot holds (MuJoCo state components): enough to render and judge the instant again
+SNAPSHOT_SPEC = int(mujoco.mjtState.mjSTATE_TIME | mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL
+                    | mujoco.mjtState.mjSTATE_MOCAP_POS | mujoco.mjtState.mjSTATE_MOCAP_QUAT)
+
+
+@dataclass(frozen=True, eq=False)
+class SimState:
+    """A snapshot of the simulator (:data:`SNAPSHOT_SPEC` as one read-only vector): see :meth:`World.snapshot`."""
+
+    vector: np.ndarray
+
+    def same_as(self, other: object) -> bool:
+        return isinstance(other, SimState) and np.array_equal(self.vector, other.vector)
 
 
 @dataclass
@@ -98,24 +121,7 @@ class Placed:
     def orientation(self) -> tuple[float, float, float, float]:
         if self.quat is not None:
             return self.quat
-        return (float(np.cos(self.yaw / 2)), 0.0, 0.0, float(np.sin(self.yaw / 2)))
-
-
-def yaw_quat(yaw: float) -> tuple[float, float, float, float]:
-    return (float(np.cos(yaw / 2)), 0.0, 0.0, float(np.sin(yaw / 2)))
-
-
-def look_quat(forward, up) -> tuple[float, float, float, float]:
-    """Quaternion of a MuJoCo camera looking along ``forward`` with image-up near ``up``."""
-    f = np.asarray(forward, float)
-    f /= np.linalg.norm(f)
-    z = -f
-    x = np.cross(np.asarray(up, float), z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.column_stack([x, y, z]).ravel())
-    return tuple(float(v) for v in q)
+        return yaw_quat(self.yaw)
 
 
 @functools.lru_cache(maxsize=1)
@@ -251,7 +257,8 @@ def _add_room(spec: mujoco.MjSpec, config: WorldConfig) -> None:
     wb.add_geom(name="cam2_housing", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.045, 0.015, 0.015],
                 pos=[CAM2_POS[0], CAM2_POS[1] + 0.02, CAM2_POS[2]], material=_matte(spec, (0.15, 0.15, 0.16, 1)))
     forward = np.subtract(CAM2_HOLD_POINT, CAM2_POS)
-    wb.add_camera(name="cam2", pos=list(CAM2_POS), quat=list(look_quat(forward, (0, 0, 1))), fovy=config.cam2_fovy)
+    wb.add_camera(name="cam2", pos=list(CAM2_POS), quat=list(mujoco_camera_quat(forward, (0, 0, 1))),
+                  fovy=config.cam2_fovy)
     # lights: a low sun from the far side of the table casting hard shadows towards the robot
     # (so the arm's own shadow falls behind it, off the work area), a weak fill, a dim ambient
     wb.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[1.6, 0.3, 0.9],
@@ -331,7 +338,7 @@ class World:
     # ------------------------------------------------------------ set-up
     def _index_labels(self) -> None:
         m = self.model
-        labels = ["background", "table", "robot", "marker", *self.objects]
+        labels = [*FIXED_LABELS, *self.objects]
         for spec in self.objects.values():
             labels += [f"{spec.name}/{p.label}" for p in spec.parts if p.label]
         lut = np.zeros(m.ngeom + 1, dtype=np.int32)  # last entry: "no geom" (-1)
@@ -377,6 +384,16 @@ class World:
     @property
     def arm_joints(self) -> np.ndarray:
         return self.data.qpos[self._arm_qadr].copy()
+
+    @property
+    def arm_qadr(self) -> np.ndarray:
+        """Where the seven arm joints (:data:`ARM_JOINTS`) sit in ``data.qpos`` (a copy)."""
+        return self._arm_qadr.copy()
+
+    @property
+    def finger_qadr(self) -> np.ndarray:
+        """Where the two finger joints (:data:`FINGER_JOINTS`) sit in ``data.qpos`` (a copy)."""
+        return self._finger_qadr.copy()
 
     # ------------------------------------------------------------ objects
     def _check_object(self, name: str) -> None:
@@ -438,7 +455,7 @@ class World:
         f = (h / 2) / np.tan(np.radians(self.model.cam_fovy[cid]) / 2)
         K = np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1.0]])
         T_world_cam = np.eye(4)
-        T_world_cam[:3, :3] = self.data.cam_xmat[cid].reshape(3, 3) @ np.diag([1.0, -1.0, -1.0])
+        T_world_cam[:3, :3] = self.data.cam_xmat[cid].reshape(3, 3) @ CV_TO_MJ
         T_world_cam[:3, 3] = self.data.cam_xpos[cid]
         base = self.data.body("panda/link0")
         T_world_base = np.eye(4)
@@ -504,14 +521,39 @@ class World:
             seg=self.render_seg(camera),
             labels=list(self.labels),
             camera=self.camera_info(camera),
+            state=self.snapshot(),
         )
+
+    # ------------------------------------------------------------ state
+    def snapshot(self) -> SimState:
+        """What the world looks like now, small enough to keep on every frame: time, qpos, qvel, mocap."""
+        vec = np.empty(mujoco.mj_stateSize(self.model, SNAPSHOT_SPEC))
+        mujoco.mj_getState(self.model, self.data, vec, SNAPSHOT_SPEC)
+        vec.flags.writeable = False
+        return SimState(vec)
+
+    @contextmanager
+    def restored(self, state: SimState) -> Iterator[World]:
+        """The world at ``state`` for the ``with`` block, then exactly as it was before (every field of ``data``).
+
+        For judging a past frame (``frame.state``) at the instant it shows;
+        nothing may step the physics inside the block.
+        """
+        keep = mujoco.MjData(self.model)
+        mujoco.mj_copyData(keep, self.model, self.data)
+        try:
+            mujoco.mj_setState(self.model, self.data, np.asarray(state.vector), SNAPSHOT_SPEC)
+            mujoco.mj_forward(self.model, self.data)
+            yield self
+        finally:
+            mujoco.mj_copyData(self.data, self.model, keep)
 
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
 
-    def __enter__(self) -> "World":
+    def __enter__(self) -> World:
         return self
 
     def __exit__(self, *exc) -> None:

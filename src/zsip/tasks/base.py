@@ -9,16 +9,17 @@ from __future__ import annotations
 import re
 import unicodedata
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import ClassVar, Literal
 
 import numpy as np
 
 from zsip.errors import UnknownNameError, ZsipError
+from zsip.sim.poses import quat_from_matrix, rotation_between, yaw_of
 from zsip.sim.world import CAM2_HOLD_POINT, CAM2_POS, Placed, World, WorldConfig
+from zsip.types import Action, Pose, Vec3
 
 Category = Literal["push", "grasp", "lift", "observe"]
-Vec3 = tuple[float, float, float]
 
 
 def normalise(text: str) -> str:
@@ -51,72 +52,32 @@ class Answer:
 
 
 # ------------------------------------------------------------- annotations
-@dataclass(frozen=True)
-class PushStep:
-    """Push ``object`` in a straight line from ``start`` (pre-contact) to ``end`` (post-contact)."""
-
-    object: str
-    start: Vec3
-    end: Vec3
-    kind: ClassVar[str] = "push"
-
-
-@dataclass(frozen=True)
-class GraspStep:
-    """Grasp ``object`` top-down at ``grasp`` and put it down at ``place`` (its bottom centre there).
-
-    ``yaw`` is the direction of the fingers' closing axis (rad about +z).
-    ``grasp`` None means "at the object's centre where it is when this step
-    runs" (a step after another that moved it), with the yaw from its shape then.
-    """
-
-    object: str
-    place: Vec3
-    grasp: Vec3 | None = None
-    yaw: float | None = None
-    kind: ClassVar[str] = "grasp"
-
-
-@dataclass(frozen=True)
-class LiftStep:
-    """Grasp ``object`` and hold its underside up to cam2 (``grasp`` None: wherever it is then)."""
-
-    object: str
-    grasp: Vec3 | None = None
-    yaw: float | None = None
-    kind: ClassVar[str] = "lift"
-
-
-@dataclass(frozen=True)
-class CameraStep:
-    """Move cam1 to ``position`` looking at ``look_at`` (image top towards +x of the table)."""
-
-    position: Vec3
-    look_at: Vec3
-    kind: ClassVar[str] = "observe"
-
-
-Step = PushStep | GraspStep | LiftStep | CameraStep
+#: what an expert annotation is made of: the package's action types (``zsip.types``),
+#: with ``object`` set for a push, grasp or lift
+Step = Action
 
 
 @dataclass(frozen=True)
 class OracleAnnotation:
     """The expert's solution of one scene and the goal point PE and OSR are measured against.
 
-    ``goal_point`` is where the expert's end effector ends: the last push's end
-    point, the last place point, cam2's hold point, or the camera position.
+    ``steps`` are actions (:data:`zsip.types.Action`); a grasp or lift whose
+    ``grasp``/``yaw`` is None is grasped where its object is when it runs
+    (:func:`resolve`). ``goal_point`` is where the expert's end effector ends:
+    the last push's end point, the last place point, cam2's hold point, or the
+    camera position.
     """
 
-    steps: tuple[Step, ...]
+    steps: tuple[Action, ...]
     goal_point: Vec3
 
     def to_dict(self) -> dict:
-        out = []
-        for s in self.steps:
-            d = {"kind": s.kind}
-            d.update({k: (list(v) if isinstance(v, tuple) else v) for k, v in s.__dict__.items()})
-            out.append(d)
-        return {"steps": out, "goal_point": list(self.goal_point)}
+        return {"steps": [s.to_dict() for s in self.steps], "goal_point": list(self.goal_point)}
+
+    @property
+    def moved(self) -> frozenset[str]:
+        """The objects the expert's steps act on (every other one should stay where it is)."""
+        return frozenset(o for o in (getattr(s, "object", None) for s in self.steps) if o)
 
 
 @dataclass(frozen=True)
@@ -139,13 +100,18 @@ class Goal:
 
 @dataclass
 class Scene:
-    """A built task scene: the task, its seed, the world, and the expert's annotation."""
+    """A built task scene: the task, its seed, the world, and the expert's annotation.
 
-    task: "Task"
+    ``initial_poses`` are every object's pose right after the world was built
+    (what the disturbance metrics measure from).
+    """
+
+    task: Task
     seed: int
     world: World
     annotation: OracleAnnotation
     info: dict = field(default_factory=dict)  # per-seed facts (the text printed, the language, ...)
+    initial_poses: dict[str, Pose] = field(default_factory=dict)
 
     @property
     def answer(self) -> Answer:
@@ -156,14 +122,18 @@ class Scene:
 
 
 class Task(ABC):
-    """Base of the eight tasks. Subclasses set the class attributes and write :meth:`layout` and :meth:`annotate`."""
+    """Base of every benchmark task. Subclasses set the class attributes and write :meth:`layout` and :meth:`annotate`."""
 
     id: ClassVar[str]
     title: ClassVar[str]
     category: ClassVar[Category]
     query: ClassVar[str]
+    #: the task's number in the paper (its Roman numeral, "I" ...), None for a task the paper does not have
+    paper_id: ClassVar[str | None] = None
     answer: ClassVar[Answer | None] = None
     goal: ClassVar[Goal | None] = None
+    #: how an episode is judged: by the answer given ("answer"), or by the world's final state ("state", Task V)
+    judged_on: ClassVar[Literal["answer", "state"]] = "answer"
     shadows: ClassVar[bool] = False  # render shadows (costly on a CPU) only where the task needs them
     #: how far (m) the whole arrangement may shift and turn between seeds
     jitter_xy: ClassVar[float] = 0.03
@@ -183,6 +153,10 @@ class Task(ABC):
             raise ZsipError(f"{self.id} has no fixed answer")
         return self.answer
 
+    def expected_text(self, scene: Scene) -> str:
+        """What a successful episode gives, in words, for records: the answer, or the state to reach."""
+        return self.answer_for(scene).text
+
     def evaluate(self, scene: Scene, answer: str | None) -> bool:
         """Success of an episode: the answer given matches the ground truth."""
         return self.answer_for(scene).matches(answer)
@@ -195,7 +169,7 @@ class Task(ABC):
         This teleports objects: it is for tests and checks, never for the robot.
         """
         world = scene.world
-        if self.goal is None:
+        if self.judged_on == "state" or self.goal is None:
             return
         if self.goal.camera == "cam2":
             body, normal = world.face_normals[self.goal.label]
@@ -219,7 +193,8 @@ class Task(ABC):
         placed = self.layout(rng, origin, yaw, info)
         cfg = config or WorldConfig(shadows=self.shadows)
         world = World(placed, cfg)
-        return Scene(self, int(seed), world, self.annotate(world, info), info)
+        initial = world.object_poses()
+        return Scene(self, int(seed), world, self.annotate(world, info), info, initial)
 
 
 def _stable_hash(text: str) -> int:
@@ -250,7 +225,8 @@ def register(cls: type[Task]) -> type[Task]:
 
 
 def registry() -> dict[str, type[Task]]:
-    return dict(sorted(_REGISTRY.items(), key=lambda kv: int(re.sub(r"\D", "", kv[0]) or 0)))
+    """Every registered task by id, in the order they were registered."""
+    return dict(_REGISTRY)
 
 
 def get_task(task_id: str) -> Task:
@@ -274,12 +250,6 @@ def push_through(center, direction, half_depth: float, z: float, *, clearance: f
     return (float(start[0]), float(start[1]), float(z)), (float(end[0]), float(end[1]), float(z))
 
 
-def yaw_of(quat) -> float:
-    """Yaw (rad about +z) of a quaternion (w, x, y, z)."""
-    w, x, y, z = quat
-    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
-
-
 def _to_cam2() -> np.ndarray:
     d = np.subtract(CAM2_POS, CAM2_HOLD_POINT)
     return d / np.linalg.norm(d)
@@ -287,15 +257,7 @@ def _to_cam2() -> np.ndarray:
 
 def _quat_turning(a, b) -> tuple[float, float, float, float]:
     """The shortest rotation taking unit vector ``a`` onto unit vector ``b`` (w, x, y, z)."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    c = float(a @ b)
-    if c < -0.999999:  # opposite: turn half way round any axis perpendicular to a
-        axis = np.cross(a, [1.0, 0, 0]) if abs(a[0]) < 0.9 else np.cross(a, [0, 1.0, 0])
-        axis /= np.linalg.norm(axis)
-        return (0.0, *(float(v) for v in axis))
-    q = np.array([1.0 + c, *np.cross(a, b)])
-    q /= np.linalg.norm(q)
-    return tuple(float(v) for v in q)
+    return quat_from_matrix(rotation_between(a, b))
 
 
 def footprint(world: World, name: str) -> tuple[float, float]:
@@ -309,6 +271,25 @@ def footprint(world: World, name: str) -> tuple[float, float]:
         lo = np.minimum(lo, np.array(part.pos[:2]) - half)
         hi = np.maximum(hi, np.array(part.pos[:2]) + half)
     return float(hi[0] - lo[0]), float(hi[1] - lo[1])
+
+
+def grasp_point(world: World, name: str) -> Vec3:
+    """The centre of ``name``'s footprint where it is now, at half its height (a top-down grasp there)."""
+    p = world.object_pose(name).pos
+    return (p[0], p[1], p[2] + world.objects[name].height / 2)
+
+
+def resolve(scene: Scene, action: Action) -> Action:
+    """``action`` ready to run: a grasp point or yaw left None is taken from the world now (privileged).
+
+    The grasp is at :func:`grasp_point` of ``action.object``, the yaw
+    :func:`closing_yaw` (across its narrower side). Anything else is returned as is.
+    """
+    if getattr(action, "grasp", 0) is not None and getattr(action, "yaw", 0) is not None:
+        return action
+    grasp = action.grasp if action.grasp is not None else grasp_point(scene.world, action.object)
+    yaw = action.yaw if action.yaw is not None else closing_yaw(scene.world, action.object)
+    return replace(action, grasp=grasp, yaw=yaw)
 
 
 def closing_yaw(world: World, name: str) -> float:

@@ -9,10 +9,9 @@ import cv2
 import numpy as np
 from PIL import Image
 
-from zsip.errors import ZsipError
-from zsip.eval.records import json_default, prepare_dir
 from zsip.perception.enhanced import MODES, annotate
 from zsip.perception.segment import ObjectInfo
+from zsip.sim.files import json_default, prepare_dir
 from zsip.sim.world import describe
 from zsip.tasks.base import Scene
 from zsip.tasks.visibility import goal_visibility
@@ -84,7 +83,7 @@ def write_snapshot(scene: Scene, out: Path) -> list[Path]:
 def write_enhanced(scene: Scene, frame: Frame, out: Path) -> list[Path]:
     """The Enhanced Observation of each mode on cam1's image, for the object the expert moves first
     (or, for a camera move, the one that hides the goal)."""
-    target = scene.annotation.steps[0].__dict__.get("object")
+    target = getattr(scene.annotation.steps[0], "object", None)
     if target is None and scene.task.goal is not None and scene.task.goal.occluders:
         target = scene.task.goal.occluders[0]
     mask = frame.mask(target) if target else None
@@ -105,7 +104,4 @@ def write_enhanced(scene: Scene, frame: Frame, out: Path) -> list[Path]:
 
 def _accepted(scene: Scene) -> list[str] | None:
     """The accepted answers, or None for a task judged on the final state (Task V)."""
-    try:
-        return list(scene.answer.accepted)
-    except ZsipError:
-        return None
+    return None if scene.task.judged_on == "state" else list(scene.answer.accepted)

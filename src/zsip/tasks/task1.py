@@ -16,12 +16,14 @@ import numpy as np
 
 from zsip.sim import objects as lib
 from zsip.sim.world import Placed
-from zsip.tasks.base import Answer, Goal, OracleAnnotation, PushStep, Task, at, push_through, register, rot2, yaw_of
+from zsip.tasks.base import Answer, Goal, OracleAnnotation, Task, at, push_through, register, rot2, yaw_of
+from zsip.types import Push
 
 
 @register
 class Task1(Task):
     id = "task1"
+    paper_id = "I"
     title = "push the eraser off the box of paper clips"
     category = "push"
     query = "What is under the eraser?"
@@ -44,4 +46,4 @@ class Task1(Task):
         toward = rot2(yaw) @ np.array([0.0, -1.0])  # across the long side, to the robot's right
         z = world.objects["paperclip_box"].height + 0.015
         start, end = push_through(pose.pos, toward, 0.025, z, travel=0.10)
-        return OracleAnnotation((PushStep("eraser", start, end),), end)
+        return OracleAnnotation((Push(start, end, "eraser"),), end)

@@ -18,7 +18,8 @@ import numpy as np
 
 from zsip.sim import objects as lib
 from zsip.sim.world import SUN_DIR, Placed
-from zsip.tasks.base import Answer, Goal, OracleAnnotation, PushStep, Task, push_through, register
+from zsip.tasks.base import Answer, Goal, OracleAnnotation, Task, push_through, register
+from zsip.types import Push
 
 #: horizontal direction the sun's shadows fall in (towards the robot, see sim.world)
 SHADOW_DIR = np.array(SUN_DIR[:2]) / np.linalg.norm(SUN_DIR[:2])
@@ -32,6 +33,7 @@ LIT_BRIGHTNESS = 70.0
 @register
 class Task2(Task):
     id = "task2"
+    paper_id = "II"
     title = "move the tin to light the screw in its shadow"
     category = "push"
     query = "What is hidden in the shadow of the aluminium tin?"
@@ -57,4 +59,4 @@ class Task2(Task):
         if across @ np.array([0.46 - pos[0], -pos[1]]) < 0:  # towards the middle of the table
             across = -across
         start, end = push_through(pos, across, 0.04, 0.015, travel=0.11)
-        return OracleAnnotation((PushStep("tin", start, end),), end)
+        return OracleAnnotation((Push(start, end, "tin"),), end)

@@ -16,12 +16,14 @@ import numpy as np
 
 from zsip.sim import objects as lib
 from zsip.sim.world import Placed
-from zsip.tasks.base import Answer, Goal, OracleAnnotation, PushStep, Task, at, push_through, register, rot2, yaw_of
+from zsip.tasks.base import Answer, Goal, OracleAnnotation, Task, at, push_through, register, rot2, yaw_of
+from zsip.types import Push
 
 
 @register
 class Task3(Task):
     id = "task3"
+    paper_id = "III"
     title = "push the Lego blocks off the pen drive"
     category = "push"
     query = "What is under the Lego blocks?"
@@ -45,4 +47,4 @@ class Task3(Task):
         pose = world.object_pose("lego_blocks")
         toward = rot2(yaw_of(pose.quat)) @ np.array([0.0, -1.0])
         start, end = push_through(pose.pos, toward, 0.024, 0.035, travel=0.09)
-        return OracleAnnotation((PushStep("lego_blocks", start, end),), end)
+        return OracleAnnotation((Push(start, end, "lego_blocks"),), end)

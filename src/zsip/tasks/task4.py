@@ -15,7 +15,8 @@ import numpy as np
 
 from zsip.sim import objects as lib
 from zsip.sim.world import Placed
-from zsip.tasks.base import Answer, Goal, GraspStep, OracleAnnotation, Task, at, closing_yaw, register, yaw_of
+from zsip.tasks.base import Answer, Goal, OracleAnnotation, Task, at, closing_yaw, grasp_point, register, yaw_of
+from zsip.types import PickPlace
 
 WORDS = ("ROBOT", "PANDA", "TIGER", "OCEAN", "PIANO", "MANGO", "CLOUD", "RIVER", "LEMON", "EAGLE")
 BLOCK = (0.06, 0.06, 0.04)
@@ -24,6 +25,7 @@ BLOCK = (0.06, 0.06, 0.04)
 @register
 class Task4(Task):
     id = "task4"
+    paper_id = "IV"
     title = "lift the blue block off the printed word"
     category = "grasp"
     query = "What is written under the blue block?"
@@ -44,9 +46,7 @@ class Task4(Task):
         return Answer(scene.info["text"])
 
     def annotate(self, world, info):
-        pose = world.object_pose("blue_block")
         sheet = world.object_pose("paper")
         place = at(np.array(sheet.pos[:2]), yaw_of(sheet.quat), (0.0, -0.17), 0.0)
-        grasp = (pose.pos[0], pose.pos[1], pose.pos[2] + BLOCK[2] / 2)
-        step = GraspStep("blue_block", place, grasp, closing_yaw(world, "blue_block"))
+        step = PickPlace(grasp_point(world, "blue_block"), closing_yaw(world, "blue_block"), place, "blue_block")
         return OracleAnnotation((step,), place)

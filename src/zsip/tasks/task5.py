@@ -19,7 +19,8 @@ import numpy as np
 
 from zsip.sim import objects as lib
 from zsip.sim.world import Placed
-from zsip.tasks.base import GraspStep, OracleAnnotation, Task, at, closing_yaw, register, rot2, yaw_of
+from zsip.tasks.base import OracleAnnotation, Task, at, closing_yaw, grasp_point, register, rot2, yaw_of
+from zsip.types import PickPlace
 
 INNER = (0.15, 0.23)  # x (away from the robot) by y (left-right), so left/right room is long
 WALL_H = 0.06
@@ -29,12 +30,14 @@ RED = (0.045, 0.045, 0.045)
 @register
 class Task5(Task):
     id = "task5"
+    paper_id = "V"
     title = "put two objects into the box keeping their left/right order"
     category = "grasp"
     query = ("Place the red block and the green block structure inside the cardboard box, keeping their "
              "left/right positions relative to each other.")
     origin = (0.44, 0.0)
     jitter_yaw = np.radians(10)
+    judged_on = "state"
 
     def layout(self, rng, origin, yaw, info):
         red_left = bool(rng.integers(2))
@@ -43,7 +46,7 @@ class Task5(Task):
         box = lib.cardboard_box(inner=INNER, height=WALL_H)
         red = lib.block("red_block", lib.RED, RED, "red block, red wooden cube")
         green = lib.green_structure()
-        j = lambda: rng.uniform(-0.02, 0.02, 2)  # noqa: E731
+        j = lambda: rng.uniform(-0.02, 0.02, 2)
         return [
             Placed(box, at(origin, yaw, (0.16, 0.0)), yaw),
             Placed(red, at(origin, 0.0, np.array([-0.06, s * 0.08]) + j()), rng.uniform(-0.45, 0.45)),
@@ -55,17 +58,18 @@ class Task5(Task):
         box = world.object_pose("cardboard_box")
         c, yaw = np.array(box.pos[:2]), yaw_of(box.quat)
         floor = 0.006
-        steps = []
-        for name, side, h in (("red_block", s, RED[2]), ("green_structure", -s, world.objects["green_structure"].height)):
-            p = world.object_pose(name)
-            place = at(c, yaw, (0.0, side * 0.055), floor)
-            steps.append(GraspStep(name, place, (p.pos[0], p.pos[1], p.pos[2] + h / 2), closing_yaw(world, name)))
-        return OracleAnnotation(tuple(steps), steps[-1].place)
+        steps = tuple(PickPlace(grasp_point(world, name), closing_yaw(world, name),
+                                at(c, yaw, (0.0, side * 0.055), floor), name)
+                      for name, side in (("red_block", s), ("green_structure", -s)))
+        return OracleAnnotation(steps, steps[-1].place)
 
     def reveal(self, scene):
         """Kinematically put both objects where the expert places them."""
         for step in scene.annotation.steps:
             scene.world.set_object_pose(step.object, step.place, scene.world.object_pose(step.object).quat)
+
+    def expected_text(self, scene):
+        return "both objects in the box, left/right order kept"
 
     def evaluate(self, scene, answer):
         """Judged on the world's current state; the answer text does not matter."""

@@ -13,7 +13,8 @@ across its width and holds it up to cam2.
 
 from zsip.sim import objects as lib
 from zsip.sim.world import CAM2_HOLD_POINT, Placed
-from zsip.tasks.base import Answer, Goal, LiftStep, OracleAnnotation, Task, at, closing_yaw, register
+from zsip.tasks.base import Answer, Goal, OracleAnnotation, Task, at, closing_yaw, grasp_point, register
+from zsip.types import Lift
 
 WORDS = ("MONDAY", "GALAXY", "ORANGE", "SUNSET", "PUZZLE", "CASTLE", "PLANET", "MARKER", "FOREST", "WINDOW")
 
@@ -21,6 +22,7 @@ WORDS = ("MONDAY", "GALAXY", "ORANGE", "SUNSET", "PUZZLE", "CASTLE", "PLANET", "
 @register
 class Task6(Task):
     id = "task6"
+    paper_id = "VI"
     title = "lift the eraser to read its underside in cam2"
     category = "lift"
     query = "What is written under the eraser?"
@@ -35,6 +37,5 @@ class Task6(Task):
         return Answer(scene.info["text"])
 
     def annotate(self, world, info):
-        p = world.object_pose("eraser")
-        step = LiftStep("eraser", (p.pos[0], p.pos[1], p.pos[2] + 0.0125), closing_yaw(world, "eraser"))
+        step = Lift(grasp_point(world, "eraser"), closing_yaw(world, "eraser"), "eraser")
         return OracleAnnotation((step,), CAM2_HOLD_POINT)

@@ -15,19 +15,8 @@ import numpy as np
 
 from zsip.sim import objects as lib
 from zsip.sim.world import CAM2_HOLD_POINT, Placed
-from zsip.tasks.base import (
-    Answer,
-    Goal,
-    LiftStep,
-    OracleAnnotation,
-    PushStep,
-    Task,
-    at,
-    push_through,
-    register,
-    rot2,
-    yaw_of,
-)
+from zsip.tasks.base import Answer, Goal, OracleAnnotation, Task, at, push_through, register, rot2, yaw_of
+from zsip.types import Lift, Push
 
 PHRASES = {
     "German": ("Nicht\nwegwerfen", ("deutsch", "german language")),
@@ -42,6 +31,7 @@ SIDE = (0.06, 0.04, 0.045)
 @register
 class Task7(Task):
     id = "task7"
+    paper_id = "VII"
     title = "push the eraser out from between two blocks, then lift it to cam2"
     category = "lift"
     query = "What language is the text written in on the black eraser?"
@@ -67,4 +57,5 @@ class Task7(Task):
         p = world.object_pose("eraser")
         along = rot2(yaw_of(p.quat)) @ np.array([1.0, 0.0])
         start, end = push_through(p.pos, along, 0.06, 0.015, travel=0.13)
-        return OracleAnnotation((PushStep("eraser", start, end), LiftStep("eraser")), CAM2_HOLD_POINT)
+        # the lift grasps the eraser wherever the push left it (grasp and yaw None: resolved when it runs)
+        return OracleAnnotation((Push(start, end, "eraser"), Lift(None, None, "eraser")), CAM2_HOLD_POINT)

@@ -17,8 +17,10 @@ the strawberry's top (the paper's observe cube: layer 0, roll -35°).
 import numpy as np
 
 from zsip.sim import objects as lib
+from zsip.sim.poses import look_at_pose, quat_about, quat_multiply, yaw_quat
 from zsip.sim.world import Placed
-from zsip.tasks.base import Answer, CameraStep, Goal, OracleAnnotation, Task, at, register, rot2
+from zsip.tasks.base import Answer, Goal, OracleAnnotation, Task, at, register, rot2
+from zsip.types import MoveCamera
 
 CUP_R, CUP_H = 0.042, 0.065
 BOOK = (0.23, 0.18, 0.025)
@@ -30,6 +32,7 @@ CAMERA_HEIGHT = 0.35
 @register
 class Task8(Task):
     id = "task8"
+    paper_id = "VIII"
     title = "look under the book into the cup"
     category = "observe"
     query = "What is inside the cup behind the book?"
@@ -48,15 +51,13 @@ class Task8(Task):
         centre = low_edge - np.array([BOOK[0] / 2 * np.cos(BOOK_TILT), 0.0])
         z = BOOK[0] / 2 * np.sin(BOOK_TILT)
         # tilt about +y so that local +x (towards the robot after the turn below) rises
-        q_tilt = np.array([np.cos(BOOK_TILT / 2), 0.0, -np.sin(BOOK_TILT / 2), 0.0])
-        q_turn = np.array([np.cos((yaw + np.pi) / 2), 0.0, 0.0, np.sin((yaw + np.pi) / 2)])
-        quat = _qmul(q_turn, q_tilt)
+        quat = quat_multiply(yaw_quat(yaw + np.pi), quat_about((0.0, 1.0, 0.0), -BOOK_TILT))
         info["book_tilt_deg"] = float(np.degrees(BOOK_TILT))
         info["yaw"] = float(yaw)
         return [
             Placed(cup, at(origin, yaw, (0, 0)), yaw + np.pi / 2),
             Placed(lib.strawberry(), at(origin, yaw, (0, 0), 0.004), float(rng.uniform(-np.pi, np.pi))),
-            Placed(book, at(origin, yaw, centre, z), quat=tuple(float(v) for v in quat)),
+            Placed(book, at(origin, yaw, centre, z), quat=quat),
         ]
 
     def annotate(self, world, info):
@@ -65,15 +66,5 @@ class Task8(Task):
         back = (CAMERA_HEIGHT - top[2]) * np.tan(CAMERA_TILT)
         pos = top[:2] + toward_robot * back
         cam = (float(pos[0]), float(pos[1]), CAMERA_HEIGHT)
-        return OracleAnnotation((CameraStep(cam, tuple(float(v) for v in top)),), cam)
-
-
-def _qmul(a, b):
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ])
+        look = tuple(float(v) for v in top)
+        return OracleAnnotation((MoveCamera(look_at_pose(cam, look), look_at=look),), cam)

@@ -66,13 +66,28 @@ def _facing(world: World, label: str, camera: str) -> bool:
 
 
 def goal_visibility(world: World, goal: Goal, frame: Frame | None = None) -> Visibility:
-    """Evaluate the visibility test for ``goal`` at the world's current state.
+    """Evaluate the visibility test for ``goal`` in ``frame``, at the state the frame was rendered in.
 
-    ``frame`` is the image the decision is about (it must be of the current
-    state); without it the goal's camera is rendered now.
+    ``frame`` is the image the decision is about; one of another camera than
+    the goal's, or none, means the goal's camera rendered now. A frame from an
+    earlier instant (its ``state`` differs from the world's now: a cam2 image
+    taken while an object was held, judged after it was put back) is judged
+    with the world restored to that instant (:meth:`World.restored`) and put
+    back exactly afterwards. (The state is the one after the physics step that
+    the image shows, so the kinematics recomputed from it can differ from the
+    image's by one time step, about a tenth of a micrometre here.)
     """
     if frame is None or frame.camera.name != goal.camera:
         frame = world.render(goal.camera, depth=False)
+    state = frame.state
+    if state is None or state.same_as(world.snapshot()):
+        return _judge(world, goal, frame)
+    with world.restored(state):
+        return _judge(world, goal, frame)
+
+
+def _judge(world: World, goal: Goal, frame: Frame) -> Visibility:
+    """The visibility test with the world at the state ``frame`` shows."""
     mask = frame.mask(goal.label)
     visible = int(mask.sum())
     alone = world.render_seg(goal.camera, only={goal.label})

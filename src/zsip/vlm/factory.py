@@ -4,13 +4,15 @@ Accepted forms (``PROVIDERS`` is the one table; adding a provider is one
 file plus one row here, or a call to :func:`register_provider`):
 
 =====================================  ==================================================
-``oracle``                              the simulator's scripted reasoner (registered by the simulator layer)
+``oracle``                              the simulator's scripted reasoner (an entry point of the package: zsip.oracle)
 ``openai:MODEL``                        OpenAI (``OPENAI_API_KEY``)
 ``openai-compatible:MODEL@BASE_URL``    vLLM, SGLang, Ollama, LM Studio, llama.cpp server
 ``anthropic:MODEL``                     Anthropic (``ANTHROPIC_API_KEY``)
 ``gemini:MODEL``                        Google Gemini (``GEMINI_API_KEY`` or ``GOOGLE_API_KEY``)
 ``hf:PATH_OR_ID``                       a local ``transformers`` image-text-to-text model
 ``replay:FILE``                         replies from a recorded cassette
+``files:DIR``                           a reader of files answers each request folder (``?timeout=SECONDS``)
+``human`` / ``human:PORT``              a person answers on a local web page (``?timeout=SECONDS``)
 =====================================  ==================================================
 
 The provider name is what comes before the first ``:``; the rest (which may
@@ -29,6 +31,7 @@ is imported before it is needed) or a callable; it is called as
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,14 +55,6 @@ class ProviderInfo:
 
 
 PROVIDERS: dict[str, ProviderInfo] = {
-    "oracle": ProviderInfo(
-        "oracle", "oracle", "zsip.vlm.oracle:OracleVLM",
-        "scripted reasoner with privileged access to the simulator", needs_arg=False,
-        unavailable=(
-            "the 'oracle' VLM is not available in this installation: it needs the simulator and is provided by "
-            "zsip.vlm.oracle, or registered at run time with zsip.vlm.register_provider('oracle', constructor)"
-        ),
-    ),
     "openai": ProviderInfo("openai", "openai:MODEL", "zsip.vlm.openai_client:OpenAIVLM", "OpenAI (OPENAI_API_KEY)"),
     "openai-compatible": ProviderInfo(
         "openai-compatible", "openai-compatible:MODEL@BASE_URL", "zsip.vlm.openai_client:OpenAICompatibleVLM",
@@ -69,10 +64,34 @@ PROVIDERS: dict[str, ProviderInfo] = {
     "gemini": ProviderInfo("gemini", "gemini:MODEL", "zsip.vlm.gemini_client:GeminiVLM", "Google Gemini (GEMINI_API_KEY)"),
     "hf": ProviderInfo("hf", "hf:PATH_OR_ID", "zsip.vlm.hf_client:HFVLM", "local transformers model"),
     "replay": ProviderInfo("replay", "replay:FILE", "zsip.vlm.replay:ReplayVLM", "replies from a recorded cassette"),
+    "files": ProviderInfo("files", "files:DIR", "zsip.vlm.files_client:FilesVLM",
+                          "a reader answers each request folder DIR/NNN/ (reply.txt)"),
+    "human": ProviderInfo("human", "human", "zsip.vlm.human:HumanVLM",
+                          "a person answers on a local web page (human or human:PORT, on 127.0.0.1)", needs_arg=False),
 }
 
 
+#: entry-point group through which an installed package adds providers (zsip's own oracle is one)
+ENTRY_POINT_GROUP = "zsip.vlm"
+
+
+def _load_entry_points() -> None:
+    """Add the providers that installed packages declare (``[project.entry-points."zsip.vlm"]``), once."""
+    global _ENTRY_POINTS_LOADED
+    if _ENTRY_POINTS_LOADED:
+        return
+    _ENTRY_POINTS_LOADED = True
+    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name not in PROVIDERS:
+            PROVIDERS[ep.name] = ProviderInfo(ep.name, ep.name, ep.value, f"registered by an installed package "
+                                              f"({ep.value})", needs_arg=False)
+
+
+_ENTRY_POINTS_LOADED = False
+
+
 def accepted_forms() -> list[str]:
+    _load_entry_points()
     return [p.form for p in PROVIDERS.values()]
 
 
@@ -113,6 +132,7 @@ def parse_spec(spec: str) -> tuple[ProviderInfo, str]:
     s = spec.strip()
     name, _, arg = s.partition(":")
     key = name.strip().lower()
+    _load_entry_points()
     info = PROVIDERS.get(key)
     if info is None:
         raise VLMSpecError(f"unknown VLM provider {name!r} in {spec!r}; {_forms_text()}")

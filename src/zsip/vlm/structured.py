@@ -33,7 +33,7 @@ import logging
 import re
 import types
 import typing
-from collections.abc import Collection, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
@@ -437,6 +437,7 @@ def call_structured_result(
     temperature: float | None = None,
     max_tokens: int | None = None,
     question: Any = None,
+    check: Callable[[M], list[str]] | None = None,
 ) -> StructuredResult[M]:
     """Like :func:`call_structured`, returning the value together with the replies (``question`` goes to the VLM)."""
     msgs = as_messages(messages)
@@ -450,6 +451,8 @@ def call_structured_result(
         got = try_parse(reply.text, model)
         if got.value is not None:
             value, errors = check_options(got.value, valid_options)
+            if not errors and check is not None:
+                errors = list(check(value))
             if not errors:
                 return StructuredResult(value, reply, replies, attempt, use_native)
         else:

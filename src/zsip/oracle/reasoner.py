@@ -1,0 +1,327 @@
+"""The ``oracle`` VLM: a scripted reasoner with privileged access to the simulator, answering typed questions.
+
+No VLM runs on a machine without network and GPU, so demos and tests use
+this one. It is a provider like any other (its replies go through the same
+parser, option checks and re-asks), but it reads the typed question instead
+of the prompt text: it dispatches on the question's type and chooses among
+the question's own options by their world meaning (a 3-D push, a grasp
+point, a place point, a camera pose). What it knows that a model would have
+to see:
+
+* whether the goal is visible in the image it was given — the shared
+  visibility test of :mod:`zsip.tasks.visibility` on that very frame, at the
+  state it was rendered in (a cam2 image is judged as the object was held);
+  a task judged on its final state (``judged_on == "state"``) by that state;
+  only then does it answer, with the task's expected answer;
+* otherwise the expert step the world still needs (:func:`~zsip.oracle.progress.pending_step`):
+  it names that step's object and mode, and in the policy's question picks
+  the option nearest the expert's action.
+
+``noise`` is the probability of picking a wrong option (another action,
+push line, keypoint, place, tile, candidate or camera pose) at each choice;
+a re-ask is answered without noise. Its results are an upper bound of a
+method's menu of choices, not a measurement of a model.
+"""
+
+from __future__ import annotations
+
+from functools import singledispatchmethod
+from typing import Any
+
+import numpy as np
+
+from zsip.agent.questions import (
+    AnalyserQuestion,
+    ExampleQuestion,
+    GraspQuestion,
+    LiftQuestion,
+    MokaGraspQuestion,
+    MokaLiftQuestion,
+    MokaPushQuestion,
+    ObserveQuestion,
+    PivotQuestion,
+    PushQuestion,
+    Question,
+    dash_lines,
+)
+from zsip.oracle.progress import pending_step
+from zsip.sim.world import FIRST_OBJECT_LABEL
+from zsip.tasks.base import Scene
+from zsip.tasks.visibility import goal_visibility
+from zsip.types import Lift, MoveCamera, PickPlace, Push
+from zsip.vlm.base import BaseVLM, ProviderReply
+from zsip.vlm.errors import VLMError
+
+#: when no expert step of the asked kind is pending: push away from the robot, put down to its right
+DEFAULT_PUSH = (np.array([-0.06, 0.0, 0.0]), np.array([0.10, 0.0, 0.0]))
+DEFAULT_PLACE_OFFSET = np.array([0.0, -0.10, 0.0])
+FALLBACK_ACTIONS = {"lift": ("grasp", "push"), "grasp": ("push", "lift"), "push": ("grasp", "lift"),
+                    "observe": ("push", "grasp")}
+
+
+class OracleVLM(BaseVLM):
+    provider = "oracle"
+    free = True
+
+    def __init__(self, arg: str = "", *, spec: str | None = None, noise: float = 0.0, seed: int = 0,
+                 scene: Scene | None = None, **settings: Any):
+        super().__init__("oracle", spec=spec or "oracle", **settings)
+        if not 0.0 <= float(noise) <= 1.0:
+            raise VLMError(f"oracle noise must be a probability between 0 and 1, got {noise}")
+        self.noise = float(noise)
+        self.rng = np.random.default_rng(seed)
+        self.scene = scene
+
+    def attach(self, scene: Scene) -> OracleVLM:
+        """Bind to the simulated scene of an episode."""
+        self.scene = scene
+        return self
+
+    # ----------------------------------------------------------- the provider side
+    def _send(self, messages, *, json_schema, temperature, max_tokens, question=None) -> ProviderReply:
+        if self.scene is None:
+            raise VLMError("the oracle VLM knows only simulated scenes: attach it to one (OracleVLM.attach(scene))")
+        if not isinstance(question, Question):
+            raise VLMError("the oracle answers only typed questions (zsip.agent.questions.ask); "
+                           f"it was sent {type(question).__name__}")
+        reask = len(messages) > 2 and messages[-2].role == "assistant"
+        reply = self.answer(question, not reask)
+        return ProviderReply(text=dash_lines(reply), usage=None, raw=None, model="oracle")
+
+    # ----------------------------------------------------------- choosing
+    def _wrong(self, noisy: bool) -> bool:
+        return noisy and self.noise > 0 and self.rng.random() < self.noise
+
+    def pick(self, scores, noisy: bool) -> int:
+        """Index of the lowest score, or with probability ``noise`` another one."""
+        best = int(np.argmin(scores))
+        if self._wrong(noisy) and len(scores) > 1:
+            return int(self.rng.choice([i for i in range(len(scores)) if i != best]))
+        return best
+
+    def phrase(self, name: str | None) -> str:
+        """How the object is named: the first phrase of its description."""
+        spec = self.scene.world.objects.get(name) if name else None
+        if spec is None:
+            return (name or "").replace("_", " ")
+        return spec.description.split(",")[0].strip() or name.replace("_", " ")
+
+    def _where(self, name: str | None) -> np.ndarray | None:
+        if not name or name not in self.scene.world.objects:
+            return None
+        return np.asarray(self.scene.world.object_pose(name).pos, float)
+
+    @singledispatchmethod
+    def answer(self, question: Question, noisy: bool):
+        raise VLMError(f"the oracle has no answer for a {type(question).__name__}")
+
+    # ----------------------------------------------------------- the analyser
+    def goal_visible(self, q: AnalyserQuestion) -> bool:
+        scene = self.scene
+        if scene.task.judged_on == "state":
+            return bool(scene.evaluate(None))
+        goal = scene.task.goal
+        frame = q.cam2 if goal.camera == "cam2" else q.frame
+        return frame is not None and goal_visibility(scene.world, goal, frame).visible
+
+    def _visible_objects(self, q: AnalyserQuestion) -> list[str]:
+        frame = q.frame
+        counts = np.bincount(frame.seg.ravel(), minlength=len(frame.labels))
+        return [self.phrase(n) for n in self.scene.world.objects if counts[frame.labels.index(n)] >= 20]
+
+    @answer.register
+    def _(self, q: AnalyserQuestion, noisy: bool):
+        objects = self._visible_objects(q)
+        model = q.reply_model
+        if self.goal_visible(q):
+            said = self.scene.answer.text if self.scene.task.judged_on == "answer" else "done"
+            return model(objects=objects, thought="The goal is now visible in the image, so the question can be "
+                         "answered.", answer=said, output="stop")
+        if not q.actions:  # passive: no action possible; it cannot see the goal, and says so
+            return model(objects=objects, thought="The goal cannot be seen from here.",
+                         answer="It cannot be seen in this image", output="stop")
+        step = pending_step(self.scene)
+        action = self._allowed(step.kind, q.actions)
+        if self._wrong(noisy):
+            others = [a for a in q.actions if a != action]
+            action = str(self.rng.choice(others)) if others else action
+        goal = self.scene.task.goal
+        target = getattr(step, "object", None) or (goal.occluders[0] if goal and goal.occluders else None)
+        phrase = self.phrase(target) or "scene"
+        return model(objects=objects, thought=f"The goal of the question is not visible yet; the {phrase} is in "
+                     "the way.", target_object=phrase, analysis_of_action=f"A {action} action on the {phrase} "
+                     "should reveal what the question asks.", action=action, output="go")
+
+    @staticmethod
+    def _allowed(kind: str, actions: tuple[str, ...]) -> str:
+        if kind in actions:
+            return kind
+        return next((alt for alt in FALLBACK_ACTIONS[kind] if alt in actions), actions[0])
+
+    # ----------------------------------------------------------- what the pending step wants
+    def _want_push(self, target: str | None) -> tuple[np.ndarray, np.ndarray] | None:
+        step = pending_step(self.scene)
+        if isinstance(step, Push):
+            return np.asarray(step.start, float), np.asarray(step.end, float)
+        pos = self._where(target)
+        return None if pos is None else (pos + DEFAULT_PUSH[0], pos + DEFAULT_PUSH[1])
+
+    def _want_grasp(self, target: str | None) -> np.ndarray | None:
+        step = pending_step(self.scene)
+        if isinstance(step, (PickPlace, Lift)) and step.grasp is not None and step.object == target:
+            return np.asarray(step.grasp, float)
+        return self._where(target)
+
+    def _want_place(self, target: str | None) -> np.ndarray | None:
+        step = pending_step(self.scene)
+        if isinstance(step, PickPlace) and step.object == target:
+            return np.asarray(step.place, float)
+        pos = self._where(target)
+        return None if pos is None else pos + DEFAULT_PLACE_OFFSET
+
+    # ----------------------------------------------------------- ZS-IP's questions
+    @answer.register
+    def _(self, q: PushQuestion, noisy: bool):
+        want = self._want_push(q.target)
+        e_dir, e_start = np.array([1.0, 0.0]), None
+        if want is not None:
+            e_dir = (want[1] - want[0])[:2] / np.linalg.norm((want[1] - want[0])[:2])
+            e_start = want[0][:2]
+        scores = []
+        for opt in q.lines:
+            d = np.subtract(opt.meaning.end, opt.meaning.start)[:2]
+            d /= np.linalg.norm(d)
+            # along the expert's axis either way frees the goal as well; the expert's own way is preferred
+            angle = np.degrees(np.arccos(np.clip(abs(d @ e_dir), -1, 1))) + (5.0 if d @ e_dir < 0 else 0.0)
+            r = np.asarray(opt.meaning.start[:2]) - e_start if e_start is not None else np.zeros(2)
+            scores.append(angle / 10.0 + abs(r[0] * e_dir[1] - r[1] * e_dir[0]) / 0.01)
+        chosen = q.lines[self.pick(scores, noisy)]
+        return q.reply_model(thought=f"Push line {chosen.id[1:]} moves the target the way that uncovers the goal.",
+                             push_line=chosen.id)
+
+    def _keypoint(self, keypoints, target: str | None, noisy: bool):
+        want = self._want_grasp(target)
+        scores = [0.0 if want is None else float(np.linalg.norm(np.asarray(o.meaning.point[:2]) - want[:2]))
+                  for o in keypoints]
+        return keypoints[self.pick(scores, noisy)]
+
+    @answer.register
+    def _(self, q: LiftQuestion, noisy: bool):
+        kp = self._keypoint(q.keypoints, q.target, noisy)
+        return q.reply_model(thought=f"Keypoint {kp.id} is a stable place to grasp the target.", keypoint=kp.id)
+
+    @answer.register
+    def _(self, q: GraspQuestion, noisy: bool):
+        kp = self._keypoint(q.keypoints, q.target, noisy)
+        n = q.grid.spec.cells
+        want = self._want_place(q.target)
+        gx, gy = q.grid.from_base(want) if want is not None else (n / 2, n / 2)
+        gx, gy = float(np.clip(gx, 0, n)), float(np.clip(gy, 0, n))
+        if self._wrong(noisy):
+            gx, gy = float(self.rng.uniform(0, n)), float(self.rng.uniform(0, n))
+        return q.reply_model(thought=f"Keypoint {kp.id} is a stable place to grasp the target.", keypoint=kp.id,
+                             place=(round(gx, 1), round(gy, 1)))
+
+    @answer.register
+    def _(self, q: ObserveQuestion, noisy: bool):
+        step = pending_step(self.scene)
+        n = q.cube.grid.spec.cells
+        if isinstance(step, MoveCamera):
+            pos = np.asarray(step.pose.pos)
+            axis = step.pose.matrix()[:3, 2]
+            gx, gy = (float(np.clip(v, 0, n)) for v in q.cube.grid.from_base((pos[0], pos[1], 0.0)))
+
+            def miss(layer: int, orient: int) -> float:  # how far the choice's pose is from the expert's
+                T = q.pose(gx, gy, layer, orient).matrix()
+                return float(np.linalg.norm(T[:3, 3] - pos) + 0.2 * (1.0 - T[:3, 2] @ axis))
+
+            choices = [(layer, orient) for layer in range(3) for orient in range(3)]
+            layer, orient = choices[int(np.argmin([miss(*c) for c in choices]))]
+        else:
+            gx, gy, layer, orient = n / 2, n / 2, 1, 0
+        if self._wrong(noisy):
+            gx, gy = float(self.rng.uniform(0, n)), float(self.rng.uniform(0, n))
+            orient = int(self.rng.integers(3))
+        return q.reply_model(thought="From there the camera can look past the occluder at the goal.",
+                             vertex_x=round(gx, 1), vertex_y=round(gy, 1), vertex_z=layer, orient_x=orient)
+
+    # ----------------------------------------------------------- MOKA-style tiles
+    def _nearest(self, options, point, noisy: bool, penalty=None):
+        scores = [float(np.linalg.norm(np.asarray(o.meaning[:2]) - point[:2])) + (penalty(o) if penalty else 0.0)
+                  for o in options]
+        return options[self.pick(scores, noisy)]
+
+    def _on_object(self, frame, px) -> bool:
+        """Whether pixel ``px`` (or one next to it) shows an object: a fingertip started there would land on it."""
+        x, y = round(px[0]), round(px[1])
+        win = frame.seg[max(0, y - 6):y + 7, max(0, x - 6):x + 7]
+        return bool(win.size and (win >= FIRST_OBJECT_LABEL).any())
+
+    @answer.register
+    def _(self, q: MokaPushQuestion, noisy: bool):
+        want = self._want_push(q.target)
+        if want is None:
+            raise VLMError(f"the oracle cannot locate the target {q.target!r}")
+        start, end = want
+        pre = self._nearest(q.tiles, start, noisy, lambda o: 1e4 if self._on_object(q.frame, o.mark_px) else 0.0)
+        way = (end - start)[:2]
+
+        def off_course(o) -> float:  # the push from pre to this tile must keep within 60 degrees of the expert's
+            if o.id == pre.id:
+                return float("inf")
+            d = np.subtract(o.meaning, pre.meaning)[:2]
+            return 1e4 if float(d @ way) < 0.5 * np.linalg.norm(d) * np.linalg.norm(way) else 0.0
+
+        post = self._nearest(q.tiles, end, noisy, off_course)
+        return q.reply_model(thought=f"Pushing from tile {pre.id} to tile {post.id} moves the target off what the "
+                             "question asks about.", pre_contact_tile=pre.id, post_contact_tile=post.id)
+
+    @answer.register
+    def _(self, q: MokaLiftQuestion, noisy: bool):
+        kp = self._keypoint(q.keypoints, q.target, noisy)
+        return q.reply_model(thought=f"Keypoint {kp.id} is a stable place to grasp the target.", keypoint=kp.id)
+
+    @answer.register
+    def _(self, q: MokaGraspQuestion, noisy: bool):
+        kp = self._keypoint(q.keypoints, q.target, noisy)
+        want = self._want_place(q.target)
+        place = want if want is not None else np.asarray(kp.meaning.point)
+        return q.reply_model(thought=f"Keypoint {kp.id} is a stable place to grasp the target.", keypoint=kp.id,
+                             place_tile=self._nearest(q.tiles, place, noisy).id)
+
+    # ----------------------------------------------------------- PIVOT-style candidates
+    def _pivot_miss(self, q: PivotQuestion):
+        """How far a candidate's world meaning is from what the pending step wants, by stage."""
+        if q.stage == "push":
+            want = self._want_push(q.target)
+            return lambda m: (float(np.linalg.norm(np.subtract(m.start, want[0])) + np.linalg.norm(
+                np.subtract(m.end, want[1]))) if want is not None else 0.0)
+        step = pending_step(self.scene)
+        if q.stage in ("grasp", "lift"):
+            want = self._want_grasp(q.target)
+        elif q.stage == "place":
+            want = self._want_place(q.target)
+        else:
+            want = np.asarray(step.pose.pos) if isinstance(step, MoveCamera) else self._where(q.target)
+        want = np.array([0.5, 0.0, 0.0]) if want is None else want
+        return lambda m: float(np.linalg.norm(np.asarray(getattr(m, "point", m))[:2] - want[:2]))
+
+    @answer.register
+    def _(self, q: PivotQuestion, noisy: bool):
+        miss = self._pivot_miss(q)
+        scores = [miss(o.meaning) if o.meaning is not None else 1e9 for o in q.candidates]
+        best = self.pick(scores, noisy)
+        rest = [i for i in np.argsort(scores) if i != best][:q.keep - 1]
+        picked = [q.candidates[i].id for i in [best, *rest]]
+        return q.reply_model(thought="These candidates come closest to the action that reveals what the question "
+                             "asks.", best=picked)
+
+    # ----------------------------------------------------------- RAIG's example pick
+    @answer.register
+    def _(self, q: ExampleQuestion, noisy: bool):
+        kind = self.scene.annotation.steps[0].kind
+        task = self.scene.task.id
+        scores = [0.0 if o.meaning["task"] == task else (1.0 if o.meaning["kind"] == kind else 2.0)
+                  for o in q.examples]
+        chosen = q.examples[self.pick(scores, noisy)]
+        return q.reply_model(thought=f"Example {chosen.id} shows the same kind of situation.", example=chosen.id)
