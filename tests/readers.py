@@ -80,7 +80,8 @@ class Reader:
     def _run(self) -> None:
         while not self._stop.is_set():
             try:
-                for d in sorted(p for p in self.folder.iterdir() if p.is_dir()):
+                folders = sorted(p for p in self.folder.iterdir() if p.is_dir()) if self.folder.is_dir() else []
+                for d in folders:
                     if (d / "ready").is_file() and not (d / "reply.txt").exists() and d.name not in self.seen:
                         q = json.loads((d / "question.json").read_text())
                         text = self.answer(d, q)

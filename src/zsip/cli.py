@@ -13,6 +13,13 @@ app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Zero-Shot Interactive Perception on a simulated Franka Panda.")
 
 
+def _echo_written(headline: str, paths: list[Path]) -> None:
+    """Say what a command wrote: the headline, then one indented line per file."""
+    typer.echo(headline)
+    for path in paths:
+        typer.echo(f"  {path}")
+
+
 @app.command("tasks")
 def tasks_cmd() -> None:
     """List the benchmark tasks: id, category, query."""
@@ -34,9 +41,7 @@ def render_cmd(
 
     scene = build_scene(task, seed)
     written = write_snapshot(scene, out)
-    typer.echo(f"{task} seed {seed}: wrote {len(written)} files to {out}")
-    for path in written:
-        typer.echo(f"  {path}")
+    _echo_written(f"{task} seed {seed}: wrote {len(written)} files to {out}", written)
 
 
 @app.command("annotate")
@@ -50,10 +55,8 @@ def annotate_cmd(
     both_directions: bool = typer.Option(False, "--both-directions", help="offer each push line both ways"),
 ) -> None:
     """Enhanced Observation on any image: push lines, grasp keypoints, the marker grid or the observe cube."""
-    from PIL import Image
-
     from zsip.perception.enhanced import MODES, annotate
-    from zsip.perception.sidecar import load_image_input, load_mask
+    from zsip.perception.sidecar import load_image_input, load_mask, save_overlay
 
     if mode not in MODES:
         raise ZsipError(f"unknown mode {mode!r}; modes: {', '.join(MODES)}")
@@ -79,7 +82,7 @@ def annotate_cmd(
     except ValueError as exc:
         raise ZsipError(str(exc)) from exc
     out.parent.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(eo.image).save(out)
+    save_overlay(out, eo.image)  # OUT.png and OUT.labels.json, the labels it drew
     what = f" on {label}" if label else ""
     typer.echo(f"{mode}{what}: {', '.join(eo.options()) or 'grid drawn'} -> {out}")
 
@@ -195,10 +198,7 @@ def report_cmd(folder: Path = typer.Argument(..., help="a `zsip bench` folder"))
     rows = read_results(folder / "results.jsonl")
     if not rows:
         raise ZsipError(f"no results in {folder / 'results.jsonl'}; run `zsip bench --out {folder}` first")
-    written = write_summary(rows, folder)
-    typer.echo(f"{len(rows)} episodes; open {(folder / 'index.html').resolve()}")
-    for p in written:
-        typer.echo(f"  {p}")
+    _echo_written(f"{len(rows)} episodes; open {(folder / 'index.html').resolve()}", write_summary(rows, folder))
 
 
 @app.command("demo")

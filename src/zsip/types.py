@@ -93,6 +93,15 @@ class Frame:
     a model): ``state`` is the snapshot of the simulator at the instant the
     frame was rendered (``World.snapshot()``), so that the frame can be judged
     later at the state it shows (``World.restored(state)``); None off the simulator.
+
+    Only ``Segmenter`` implementations (``zsip.perception.segment``,
+    ``zsip.perception.grounded_sam``) and the privileged side (the oracle, the
+    tasks and their visibility test, the ``expert`` method, the simulator) may
+    read ``seg``, ``labels`` or :meth:`mask`. A method (``zsip.agent``,
+    ``zsip.baselines``) and the rest of ``zsip.perception`` work from what a
+    real RGB-D camera and a text-prompted segmenter give: ``rgb``, ``depth``,
+    ``camera`` and the segmenter's masks (free table:
+    ``zsip.perception.obstacles``). ``tests/test_privileged.py`` enforces it.
     """
 
     rgb: np.ndarray  # HxWx3 uint8
@@ -111,11 +120,19 @@ class Frame:
 
 @dataclass
 class Observation:
-    """What the agent sees at one step: the wrist frame, and cam2 when something is held up to it."""
+    """What the agent sees at one step: the wrist frame, and cam2 when something is held up to it.
+
+    ``detail`` is the same wrist view at the camera's native resolution (a
+    real RGB-D camera's colour stream; the simulator renders it at
+    ``WorldConfig.detail_scale`` times cam1's size), taken only when asked:
+    zoomed views are cropped from it, so they show real detail, not
+    upscaled pixels.
+    """
 
     cam1: Frame
     cam2: Frame | None = None
     joints: tuple[float, ...] = ()
+    detail: Frame | None = None
 
 
 # ----------------------------------------------------------------- actions
@@ -237,6 +254,7 @@ class StepRecord:
     images: dict[str, str] = field(default_factory=dict)
     prompts: dict[str, str] = field(default_factory=dict)  # system prompts sent, by role (analyser, policy)
     replies: dict[str, list[str]] = field(default_factory=dict)  # raw VLM replies, re-asks included
+    images_sent: int = 0  # images in every request of the step, re-asks included (what drives a paid model's cost)
 
 
 @dataclass

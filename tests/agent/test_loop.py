@@ -56,6 +56,6 @@ def test_an_action_failure_is_remembered_and_the_loop_goes_on():
     agent = Agent(robot, vlm, SimSegmenter.for_world(scene.world), AgentConfig(max_steps=5))
     result = agent.run(scene.task.query)
     assert result.status == "resolved" and len(result.steps) == 3
-    assert not result.steps[0].executed and "out_of_bounds" in result.steps[0].outcome
+    assert not result.steps[0].executed and "outside the area the arm may reach" in result.steps[0].outcome
     memory_sent = vlm.requests[2][-1].text  # the second analyser call carries the memory block
     assert "In step 0" in memory_sent and "failed" in memory_sent and "P1" in memory_sent

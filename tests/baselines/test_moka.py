@@ -95,3 +95,29 @@ def test_oracle_resolves_task4_with_a_grasp_and_a_place_tile():
     assert first.executed and first.action["kind"] == "grasp"
     assert first.action["choice"]["place_tile"] in TileGrid(640, 480).names()
     assert len(first.action["place"]) == 3
+
+
+def test_tiles_on_other_objects_are_not_offered():
+    """Task V: the box's walls cover some tile centres; those are not offered to put the block down on."""
+    scene = build_scene("task5", 0)
+    frame = (obs := MujocoRobot(scene.world).observe()).cam1
+    z = AnalyserReply(target_object="red block", action="grasp", output="go",
+                      objects=["red block", "green structure", "cardboard box"])
+    vlm = Scripted(["- Thought: there.\n- Keypoint: P5\n- Place tile: E5"])
+    policy = MokaPolicy(vlm, SimSegmenter.for_world(scene.world), None)
+    q = policy.plan("grasp", z, obs, Memory(), scene.task.query, 0).questions[0]
+    tiles = TileGrid(640, 480)
+    offered = [o.id for o in q.tiles]
+    dropped = [n for n in tiles.names() if n not in offered]
+    assert dropped and len(offered) > 15
+    for name in dropped:  # each dropped tile's centre is on (or within 1 cm of) an object other than the target
+        x, y = (round(v) for v in tiles.centre(name))
+        seen = {frame.labels[i] for i in np.unique(frame.seg[y - 10:y + 11, x - 10:x + 11])}
+        assert seen & {"cardboard_box", "green_structure"}, (name, seen)
+    listed = q.system.split("Tiles: ")[1].split("\n")[0].split(", ")
+    assert listed == offered  # the prompt names only the offered tiles
+    vlm.replies = [f"- Thought: there.\n- Keypoint: P5\n- Place tile: {dropped[0]}",
+                   f"- Thought: then there.\n- Keypoint: P5\n- Place tile: {offered[0]}"]
+    planned = policy.plan("grasp", z, obs, Memory(), scene.task.query, 0)
+    assert planned.reasks == 1 and planned.choice["place_tile"] == offered[0]
+    scene.world.close()

@@ -73,3 +73,31 @@ def test_pivot_active_runs_an_observe_step_on_task8(tmp_path):
     assert observe and observe[0].executed, [s.outcome for s in ep.steps]
     assert abs(observe[0].action["pose"]["pos"][2] - 0.35) < 0.1  # 0.35 m above the table point chosen
     assert ep.status in ("resolved", "max_steps")
+
+
+def test_arrow_tails_and_place_points_are_on_free_table():
+    """No push starts on another object (Task VII's blocks), no place candidate lies on one (Task V's box walls)."""
+    from zsip.perception.obstacles import free_at, free_radius_px, obstacle_mask
+
+    best = "- Thought: these.\n- Best: 1, 2, 3"
+    for task, target, kind, stage in (("task7", "black eraser", "push", "push"),
+                                      ("task5", "red block", "grasp", "place")):
+        scene = build_scene(task, 0)
+        obs = MujocoRobot(scene.world).observe()
+        frame = obs.cam1
+        seg = SimSegmenter.for_world(scene.world)
+        vlm = Scripted([best] * 6)
+        planned = PivotPolicy(vlm, seg, PolicyConfig(seed=2)).plan(
+            kind, AnalyserReply(target_object=target, action=kind, output="go"), obs, Memory(), scene.task.query, 0)
+        mask = seg.segment(frame, target)[0].mask
+        obstacles = obstacle_mask(frame, mask)
+        assert obstacles.any()
+        rounds = [q for q in planned.questions if q.stage == stage]
+        assert len(rounds) == 3
+        for q in rounds:
+            if stage == "push":
+                points = [frame.camera.project(np.asarray(o.meaning.start))[0] for o in q.candidates]
+            else:
+                points = [o.mark_px for o in q.candidates]
+            assert free_at(obstacles, points, free_radius_px(frame, mask) - 0.5).all(), (task, points)
+        scene.world.close()

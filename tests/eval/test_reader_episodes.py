@@ -84,11 +84,11 @@ def test_a_reader_of_request_folders_plays_a_whole_episode(tmp_path, task, targe
     requests, out = tmp_path / "requests", tmp_path / "episode"
     reader = TaskReader(task, target, action, answer)
     with Reader(requests, reader) as r:
-        got = zsip("run", task, "--vlm", f"files:{requests}", "--out", str(out))
+        got = zsip("run", task, "--vlm", f"files:{requests}?timeout=120", "--out", str(out))
     assert got.returncode == 0, got.stderr
     ep = json.loads((out / "episode.json").read_text())
     assert ep["status"] == "resolved" and ep["success"], [s["outcome"] for s in ep["steps"]]
-    assert ep["vlm"] == f"files:{requests}" and ep["answer"] == answer
+    assert ep["vlm"] == f"files:{requests}?timeout=120" and ep["answer"] == answer
     assert reader.kinds == kinds and r.seen == ["000", "001", "002", "003"]
     first = ep["steps"][0]["replies"]["analyser"]
     assert first[0] == "Let me think about the eraser first." and len(first) == 2  # re-asked, then usable

@@ -20,8 +20,10 @@ import numpy as np
 
 from zsip.agent.analyser import analyse, analyser_system_prompt
 from zsip.agent.memory import Memory, MemoryConfig, StepState
+from zsip.agent.outcome import describe_outcome, target_box
 from zsip.agent.parsing import ACTIONS
 from zsip.agent.policy import PlannedAction, Policy, PolicyConfig, PolicyError
+from zsip.perception.zoom import union, zoom
 from zsip.robot.base import MotionResult, Robot
 from zsip.types import EpisodeOutcome, Frame, Observation, StepRecord
 from zsip.vlm.errors import VLMError
@@ -36,7 +38,8 @@ class AgentConfig:
     memory: MemoryConfig = field(default_factory=MemoryConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     max_reasks: int = 2
-    use_memory: bool = True  # False: every step is asked afresh (MOKA-style methods keep no memory)
+    use_memory: bool = True
+    zoom_analyser: bool = True  # after an action, the analyser also sees a zoomed view of the region it uncovered  # False: every step is asked afresh (MOKA-style methods keep no memory)
     #: builds the policy: ``make_policy(vlm, segmenter, config)``; the ZS-IP policy by default
     make_policy: Callable | None = None
     #: in-context examples put before the query in the analyser's prompt: text and images (numpy RGB)
@@ -86,19 +89,28 @@ class Agent:
         records: list[StepRecord] = []
         cam2: Frame | None = None
         last_end = None
+        seen: Observation | None = None  # the view after the last action, taken for its outcome
+        uncovered = None  # (what, box) of the region the last action uncovered, for the analyser's zoom
+        detail = cfg.policy.zoom or cfg.zoom_analyser
         for t in range(cfg.max_steps):
-            obs = self.robot.observe()
-            obs = Observation(obs.cam1, cam2, obs.joints)
+            obs = seen or self.robot.observe(detail=detail)
+            obs = Observation(obs.cam1, cam2, obs.joints, obs.detail)
+            seen = None
             rec = StepRecord(t=t)
             rec.images["cam1"] = self.save_image(f"t{t}_cam1", obs.cam1.rgb)
             if cam2 is not None:
                 rec.images["cam2"] = self.save_image(f"t{t}_cam2", cam2.rgb)
             rec.prompts["analyser"] = analyser_system_prompt(cfg.actions)
             try:
-                asked = analyse(self.vlm, query, obs, memory, t, cfg.actions, cfg.max_reasks, examples=cfg.examples)
+                zoomed = self._zoom(obs, uncovered) if cfg.zoom_analyser else None
+                if zoomed is not None:
+                    rec.images["zoom"] = self.save_image(f"t{t}_zoom", zoomed[1].rgb)
+                asked = analyse(self.vlm, query, obs, memory, t, cfg.actions, cfg.max_reasks, examples=cfg.examples,
+                                zoom=zoomed)
             except VLMError as exc:
                 return self._vlm_error(rec, "analyser", exc, records, memory, last_end)
             z = asked.answer
+            rec.images_sent += asked.images_sent
             rec.analysis = z.model_dump()
             rec.replies["analyser"] = asked.replies
             if z.output == "stop":
@@ -118,6 +130,11 @@ class Agent:
             except VLMError as exc:
                 return self._vlm_error(rec, "policy", exc, records, memory, last_end)
             result = self._execute(t, planned, rec, state)
+            seen = self.robot.observe(detail=detail)
+            uncovered = self._uncovered(planned, result, obs, seen, z.target_object)
+            rec.outcome = state.outcome = describe_outcome(
+                planned.kind, planned.detail, result, self.segmenter, obs.cam1, seen.cam1,
+                z.target_object, z.objects) + state.outcome
             last_end = result.end_point if result.end_point is not None else last_end
             cam2 = result.cam2
             self._finish(rec, records, memory if cfg.use_memory else None, state)
@@ -127,13 +144,14 @@ class Agent:
         """Run the planned action on the robot; record it; back home after anything but a camera move."""
         rec.prompts["policy"] = planned.prompt
         rec.replies["policy"] = planned.replies
+        rec.images_sent += planned.images_sent
         rec.action = _action_dict(planned)
         for name, img in planned.eo.items():
             rec.images[f"eo_{name}"] = self.save_image(f"t{t}_eo_{name}", img)
         state.action_detail, state.annotated = planned.detail, next(iter(planned.eo.values()), None)
         result = planned.action.run(self.robot)
         rec.executed = state.executed = result.ok
-        rec.outcome = state.outcome = f"{planned.detail}: {result.describe()}"
+        state.outcome = ""  # what follows the outcome's description (a failed return home)
         if result.cam2 is not None:
             state.cam2 = result.cam2.rgb
             rec.images["cam2_held"] = self.save_image(f"t{t}_cam2_held", result.cam2.rgb)
@@ -142,6 +160,20 @@ class Agent:
             if not home.ok:
                 state.outcome += f"; returning home failed: {home.reason}"
         return result
+
+    def _uncovered(self, planned: PlannedAction, result: MotionResult, before: Observation, after: Observation,
+                   target: str | None):
+        """(words, box) of where the target was and is, after a push, grasp or lift that ran; else None."""
+        if not result.ok or planned.kind == "observe" or not target:
+            return None
+        box = union(target_box(self.segmenter, before.cam1, target), target_box(self.segmenter, after.cam1, target))
+        return None if box is None else (f"where the {target} was", box)
+
+    @staticmethod
+    def _zoom(obs: Observation, uncovered):
+        if uncovered is None or obs.detail is None:
+            return None
+        return uncovered[0], zoom(obs.detail, obs.cam1, uncovered[1])
 
     def _finish(self, rec: StepRecord, records: list[StepRecord], memory: Memory | None = None,
                 state: StepState | None = None) -> None:

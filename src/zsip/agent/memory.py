@@ -1,9 +1,12 @@
-"""Memory M_t = {S_0 ... S_{t-1}}: what each step saw, thought, did and what came of it.
+"""Memory M_t = {S_0 ... S_{t-1}}, S_t = {s_t, o_t, õ_t, x_t}: what each step saw, thought, did and what came of it.
 
 Rendered into the paper's memory template (``prompts/memory.txt``) with the
-earlier images. Images dominate a paid VLM's cost, so :class:`MemoryConfig`
-can send all earlier images (the paper), only the last ``k``, or small
-thumbnails of them.
+earlier images, each captioned: the wrist image before the step (o_t), the
+annotated image its action was chosen on (õ_t), the fixed camera's image
+when an object was lifted, and the robot's configuration (x_t) in the text.
+Images dominate a paid VLM's cost, so :class:`MemoryConfig` can send every
+earlier step's images (the paper), only the last ``k`` steps', leave out the
+annotated ones, or send small thumbnails.
 """
 
 from __future__ import annotations
@@ -16,8 +19,10 @@ from PIL import Image
 
 
 def prompt(name: str) -> str:
-    """A prompt template of ``agent/prompts/`` by file name without ``.txt``."""
-    return resources.files("zsip.agent").joinpath("prompts").joinpath(f"{name}.txt").read_text()
+    """A prompt template of ``agent/prompts/`` by file name without ``.txt`` (``{views}`` filled in)."""
+    folder = resources.files("zsip.agent").joinpath("prompts")
+    text = folder.joinpath(f"{name}.txt").read_text()
+    return text.replace("{views}", folder.joinpath("views.txt").read_text()) if "{views}" in text else text
 
 
 @dataclass
@@ -41,9 +46,10 @@ class StepState:
 
 @dataclass
 class MemoryConfig:
-    """Which earlier images go to the VLM: all (``last_k`` None), the last ``last_k``; full size or thumbnails."""
+    """Which earlier images go to the VLM: every step's (``last_k`` None, the paper) or the last ``last_k`` steps'."""
 
     last_k: int | None = None
+    annotated: bool = True  # also resend the annotated image each action was chosen on (the paper's õ_t)
     thumbnail_px: int | None = None  # longest side of a thumbnail; None sends full images
 
 
@@ -66,24 +72,38 @@ class Memory:
         history = "".join(
             step_tpl.format(previous_step=s.t, action=s.action_detail or s.action or "none",
                             analysis=s.analysis or "-", thought=s.thought or "-", target=s.target or "none",
-                            outcome=s.outcome or "-")
+                            outcome=s.outcome or "-", robot=_robot_state(s))
             for s in self.steps
         )
-        n = len(self.images())
-        note = (f"the RGB images of the previous time steps ({n}, oldest first)" if n else
+        n = len(self.pictures())
+        note = (f"the images of the previous time steps ({n}, oldest first, each captioned)" if n else
                 "no images of the previous time steps")
-        if self.config.last_k is not None and n < len(self.steps):
-            note += f", only the last {n}"
+        if self.config.last_k is not None and len(self.shown()) < len(self.steps):
+            note += f"; only the last {len(self.shown())} steps' images are resent"
         return prompt("memory").format(time_step=time_step, history=history, images_note=note + ".")
 
-    def images(self) -> list[np.ndarray]:
-        """The earlier cam1 images to send, oldest first, per the config."""
-        imgs = [s.image for s in self.steps if s.image is not None]
-        if self.config.last_k is not None:
-            imgs = imgs[-self.config.last_k:] if self.config.last_k > 0 else []
+    def shown(self) -> list[StepState]:
+        """The steps whose images are resent, oldest first, per the config."""
+        k = self.config.last_k
+        return self.steps if k is None else (self.steps[-k:] if k > 0 else [])
+
+    def pictures(self) -> list[tuple[str, np.ndarray]]:
+        """(caption, image) of every earlier image to resend, oldest first."""
+        out = []
+        for s in self.shown():
+            what = f"the {s.action}" if s.action else "the answer"
+            if s.image is not None:
+                out.append((f"Step {s.t}, wrist image before {what}:", s.image))
+            if self.config.annotated and s.annotated is not None:
+                out.append((f"Step {s.t}, the annotated image {what} was chosen on:", s.annotated))
+            if s.cam2 is not None:
+                out.append((f"Step {s.t}, the fixed camera's image of the lifted object's underside:", s.cam2))
         if self.config.thumbnail_px:
-            imgs = [_thumb(i, self.config.thumbnail_px) for i in imgs]
-        return imgs
+            out = [(c, _thumb(i, self.config.thumbnail_px)) for c, i in out]
+        return out
+
+    def images(self) -> list[np.ndarray]:
+        return [img for _, img in self.pictures()]
 
     def failures(self) -> list[str]:
         return [s.outcome for s in self.steps if s.action and not s.executed]
@@ -93,3 +113,7 @@ def _thumb(img: np.ndarray, side: int) -> np.ndarray:
     pil = Image.fromarray(img)
     pil.thumbnail((side, side))
     return np.asarray(pil)
+
+
+def _robot_state(s: StepState) -> str:
+    return "joints [" + ", ".join(f"{q:.2f}" for q in s.joints) + "] rad" if s.joints else "-"

@@ -8,7 +8,10 @@ prompt), put it to the model through :func:`~zsip.agent.questions.ask` and
 return the :class:`PlannedAction`. ZS-IP's handlers:
 
 * push — push lines on the target; each line means a 3-D push at the
-  target's push height (:func:`zsip.perception.to3d.push_to_3d`).
+  target's push height (:func:`zsip.perception.to3d.push_to_3d`), and runs
+  towards the side with fewer other objects (:meth:`PlanStep.obstacles`:
+  depth above the table and the segmenter's masks of the objects the analyser
+  listed, never the simulator's segmentation).
 * grasp — keypoints on the target (each a grasp point and yaw,
   :func:`zsip.perception.to3d.grasp_to_3d`) and the 5x5 grid for the place.
 * lift — keypoints; the same grasp, then the robot shows the underside to cam2.
@@ -29,9 +32,12 @@ from zsip.agent.questions.base import Asked, Question
 from zsip.agent.questions.zsip import keypoint_options, push_options, user_content
 from zsip.errors import ZsipError
 from zsip.perception.enhanced import annotate
+from zsip.perception.keypoints import grasp_keypoints
+from zsip.perception.obstacles import listed_masks, obstacle_mask
+from zsip.perception.overlay import draw_keypoints, draw_pushlines
 from zsip.perception.segment import Segmenter
-from zsip.perception.to3d import grasp_to_3d, push_to_3d
-from zsip.sim.world import FIRST_OBJECT_LABEL
+from zsip.perception.to3d import UngraspableError, keypoint_grasps, push_to_3d
+from zsip.perception.zoom import ZoomedView, region_box
 from zsip.types import Action, Frame, Observation
 
 
@@ -46,6 +52,8 @@ class PolicyConfig:
     clearance_m: float = 0.03
     max_reasks: int = 2
     inward_m: float = 0.015
+    zoom: bool = True  # zoomed views of the target, from the camera's native image (the paper's zoom)
+    small_px: int = 120  # a target smaller than this (longest side, full view) gets its marks on the zoomed view
     seed: int = 0  # seeds a method's own sampling (PIVOT's candidates): the episode's seed
 
 
@@ -63,13 +71,14 @@ class PlannedAction:
     reasks: int = 0
     target_label: str | None = None
     questions: list[Question] = field(default_factory=list)  # every question asked for it, in order
+    images_sent: int = 0  # images in every request made for it
 
     @classmethod
     def answered(cls, kind: str, question: Question, asked: Asked[Decision], eo: dict[str, np.ndarray],
                  target: str | None = None) -> PlannedAction:
         d = asked.answer
         return cls(kind, d.action, d.detail, d.choice, eo, question.system, asked.replies, asked.reasks, target,
-                   [question])
+                   [question], asked.images_sent)
 
 
 def find_target(segmenter: Segmenter, frame: Frame, descriptor: str | None) -> tuple[np.ndarray, str]:
@@ -106,6 +115,34 @@ class PlanStep:
     def target(self) -> tuple[np.ndarray, str]:
         return find_target(self.segmenter, self.frame, self.analysis.target_object)
 
+    def obstacles(self, mask: np.ndarray, label: str | None = None, listed: bool = True,
+                  frame: Frame | None = None) -> np.ndarray:
+        """The other objects in view (:func:`zsip.perception.obstacles.obstacle_mask`), the target's ``mask`` out.
+
+        Depth above the table plane, and with ``listed`` the segmenter's masks of
+        the objects the analyser listed: what a real RGB-D camera and a
+        text-prompted segmenter give, the same for every method.
+        """
+        frame = frame or self.frame
+        names = (getattr(self.analysis, "objects", None) or []) if listed else []
+        also = listed_masks(self.segmenter, frame, names, mask, label) if names else []
+        return obstacle_mask(frame, mask, also=also)
+
+    def zoomed(self, mask: np.ndarray) -> tuple[ZoomedView | None, bool]:
+        """The target's zoomed view (None when zoom is off or no native image), and whether its marks go there.
+
+        A target smaller than ``config.small_px`` in the full view gets its push
+        lines or keypoints drawn on the zoomed view (the paper's zoom for
+        precise choices); a larger one keeps them on the full view, with the
+        zoomed view shown beside it. The marks are computed on the full view
+        either way, so the options and their meanings do not depend on zoom.
+        """
+        box = region_box(mask)
+        if not self.config.zoom or self.obs.detail is None or box is None:
+            return None, False
+        small = max(box[2] - box[0], box[3] - box[1]) < self.config.small_px
+        return ZoomedView(self.obs.detail, self.frame, box), small
+
     def header(self) -> str:
         """The text before the images: the query, the time step, the analyser's reasoning, the memory."""
         a = self.analysis
@@ -116,15 +153,12 @@ class PlanStep:
         mem = self.memory.text(self.t) if self.memory is not None else ""
         return "\n".join([*text, mem] if mem else text)
 
-    def content(self, *pictures: Picture) -> tuple:
+    def content(self, *pictures: Picture | str) -> tuple:
         """The header, the earlier images (oldest first), then ``pictures`` and the held object's cam2 image."""
-        earlier = self.memory.images() if self.memory is not None else []
+        earlier = self.memory.pictures() if self.memory is not None else []
         cam2 = self.obs.cam2
-        return user_content(self.header(),
-                            *(Picture(f"Wrist image of an earlier time step ({k + 1} of {len(earlier)}):", im)
-                              for k, im in enumerate(earlier)),
-                            *pictures,
-                            Picture("Image of the grasped object's bottom surface (cam2):",
+        return user_content(self.header(), *(Picture(caption, im) for caption, im in earlier), *pictures,
+                            Picture("Optional RGB Image, the bottom surface of the grasped object (fixed camera):",
                                     None if cam2 is None else cam2.rgb))
 
     def ask(self, question: Question) -> Asked:
@@ -179,52 +213,64 @@ class PushHandler(QuestionHandler):
     def question(self, step: PlanStep):
         frame, cfg = step.frame, step.config
         mask, label = step.target()
-        others = (frame.seg >= FIRST_OBJECT_LABEL) & ~mask if frame.seg is not None else None
+        others = step.obstacles(mask, label)  # depth above the table + the analyser's objects, never frame.seg
         eo = annotate(frame.rgb, "push", mask=mask, camera=frame.camera, depth=frame.depth,
                       both_directions=cfg.both_directions, push_m=cfg.push_m, clearance_m=cfg.clearance_m,
                       obstacles=others)
         pushes = [push_to_3d(ln.start, ln.end, frame, mask, label) for ln in eo.pushlines]
-        content = step.content(Picture("RGB image:", frame.rgb), Picture("Push lines image:", eo.image))
-        lines = push_options(eo.pushlines, pushes, picture_index(content, eo.image))
+        view, small = step.zoomed(mask)
+        drawn = [view.pushline(ln) for ln in eo.pushlines] if small else eo.pushlines
+        image = draw_pushlines(view.frame.rgb, drawn, view.mask(mask)) if small else eo.image
+        content = step.content(Picture("RGB Image:", frame.rgb), _beside(view, small),
+                               Picture(_caption("Push Lines Image", small), image))
+        lines = push_options(drawn, pushes, picture_index(content, image))
         system = prompt("push").replace("{options}", ", ".join(o.id for o in lines))
-        return PushQuestion(system, content, frame, label, lines), {"push": eo.image}, label
+        return PushQuestion(system, content, frame, label, lines), _images("push", image, view, small), label
 
 
 class LiftHandler(QuestionHandler):
-    kind = "lift"
+    """Keypoints on the target; each means a grasp point and yaw (:func:`~zsip.perception.to3d.grasp_to_3d`)."""
 
-    def keypoints(self, step: PlanStep):
-        frame = step.frame
-        mask, label = step.target()
-        eo = annotate(frame.rgb, "grasp", mask=mask)
-        grasps = [grasp_to_3d(kp.xy, kp.kind, frame, mask, step.config.inward_m) for kp in eo.keypoints]
-        return eo, label, grasps
+    kind = "lift"
+    question_type: ClassVar[type[LiftQuestion]] = LiftQuestion
+
+    def extra(self, step: PlanStep, mask: np.ndarray) -> tuple[dict[str, Picture], dict]:
+        """More pictures after the keypoints image, and the question's extra fields (the grasp's place grid)."""
+        return {}, {}
 
     def question(self, step: PlanStep):
         frame = step.frame
-        eo, label, grasps = self.keypoints(step)
-        content = step.content(Picture("RGB image:", frame.rgb), Picture("Keypoints image:", eo.image))
-        opts = keypoint_options(eo.keypoints, grasps, picture_index(content, eo.image))
-        system = prompt("lift").replace("{options}", ", ".join(o.id for o in opts))
-        return LiftQuestion(system, content, frame, label, opts), {"keypoints": eo.image}, label
+        mask, label = step.target()
+        try:  # only keypoints the fingers can close on, each drawn where its grasp is (to3d.keypoint_grasps)
+            planned = keypoint_grasps(grasp_keypoints(mask), frame, mask, step.config.inward_m)
+        except UngraspableError as exc:
+            raise PolicyError(f"the {step.analysis.target_object} cannot be grasped: {exc}") from exc
+        eo = annotate(frame.rgb, "grasp", mask=mask, keypoints=[kp for kp, _ in planned])
+        grasps = [(g.point, g.yaw) for _, g in planned]
+        pictures, fields = self.extra(step, mask)
+        view, small = step.zoomed(mask)
+        drawn = [view.keypoint(kp) for kp in eo.keypoints] if small else eo.keypoints
+        image = draw_keypoints(view.frame.rgb, drawn, view.mask(mask)) if small else eo.image
+        content = step.content(Picture("RGB Image:", frame.rgb), _beside(view, small),
+                               Picture(_caption("Keypoints Image", small), image), *pictures.values())
+        opts = keypoint_options(drawn, grasps, picture_index(content, image))
+        system = prompt(self.kind).replace("{options}", ", ".join(o.id for o in opts))
+        images = {**_images("keypoints", image, view, small), **{name: p.rgb for name, p in pictures.items()}}
+        return self.question_type(system, content, frame, label, opts, **fields), images, label
 
 
 class GraspHandler(LiftHandler):
-    kind = "grasp"
+    """The lift's keypoints, and the marker-anchored 5x5 grid for the place."""
 
-    def question(self, step: PlanStep):
-        frame = step.frame
-        eo, label, grasps = self.keypoints(step)
+    kind = "grasp"
+    question_type = GraspQuestion
+
+    def extra(self, step: PlanStep, mask: np.ndarray):
         try:
-            grid_eo = annotate(frame.rgb, "grid", mask=eo.mask, camera=frame.camera)
+            grid_eo = annotate(step.frame.rgb, "grid", mask=mask, camera=step.frame.camera)
         except ValueError as exc:
             raise PolicyError(f"cannot draw the place grid: {exc}") from exc
-        content = step.content(Picture("RGB image:", frame.rgb), Picture("Keypoints image:", eo.image),
-                               Picture("2D grid image:", grid_eo.image))
-        opts = keypoint_options(eo.keypoints, grasps, picture_index(content, eo.image))
-        system = prompt("grasp").replace("{options}", ", ".join(o.id for o in opts))
-        q = GraspQuestion(system, content, frame, label, opts, grid=grid_eo.grid)
-        return q, {"keypoints": eo.image, "grid": grid_eo.image}, label
+        return {"grid": Picture("2D Grid Cube Image:", grid_eo.image)}, {"grid": grid_eo.grid}
 
 
 class ObserveHandler(QuestionHandler):
@@ -236,8 +282,29 @@ class ObserveHandler(QuestionHandler):
             eo = annotate(frame.rgb, "cube", camera=frame.camera)
         except ValueError as exc:
             raise PolicyError(f"cannot draw the observe cube: {exc}") from exc
-        content = step.content(Picture("RGB image:", frame.rgb), Picture("3D cube image:", eo.image))
+        content = step.content(state_history(step.memory), Picture("RGB Image:", frame.rgb),
+                               Picture("3D Cube Image:", eo.image))
         return ObserveQuestion(prompt("observe"), content, frame, eo.cube), {"cube": eo.image}, None
+
+
+def _caption(name: str, small: bool) -> str:
+    return f"{name} (zoomed on the target, the camera's full detail):" if small else f"{name}:"
+
+
+def _beside(view: ZoomedView | None, small: bool) -> Picture | None:
+    """The zoomed view shown beside marks drawn on the full view."""
+    return Picture("Zoomed view of the target (the camera's full detail):", view.frame.rgb) if view and not small \
+        else None
+
+
+def _images(name: str, image: np.ndarray, view: ZoomedView | None, small: bool) -> dict[str, np.ndarray]:
+    return {name: image, **({"zoom": view.frame.rgb} if view is not None and not small else {})}
+
+
+def state_history(memory: Memory | None) -> str:
+    """The observe prompt's "State History": every camera pose chosen so far, in cube coordinates."""
+    moves = [f"step {s.t}: {s.action_detail}" for s in (memory.steps if memory else []) if s.action == "observe"]
+    return "State History: " + ("; ".join(moves) if moves else "the camera is at the home pose; no camera move yet")
 
 
 ZSIP_HANDLERS: tuple[type[ActionHandler], ...] = (PushHandler, GraspHandler, LiftHandler, ObserveHandler)

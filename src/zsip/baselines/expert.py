@@ -85,7 +85,7 @@ def _verdict(scene: Scene, cam1: Frame, cam2: Frame | None) -> tuple[bool, Visib
     frame = cam1 if task.goal.camera == "cam1" else cam2
     if frame is None:  # nothing was ever held up to cam2
         return False, None
-    vis = goal_visibility(scene.world, task.goal, frame)
+    vis = goal_visibility(scene.world, scene.goal, frame)  # a text goal with its words, for the OCR
     return vis.visible, vis
 
 

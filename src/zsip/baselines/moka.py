@@ -20,6 +20,16 @@ marks. This baseline follows it as far as the ZS-IP benchmark's actions go:
 * no camera moves (``observe`` raises :class:`~zsip.agent.policy.PolicyError`)
   and no memory: every step is asked afresh (``AgentConfig(use_memory=False)``).
 
+Free table (issue 18): a tile whose centre lies within
+:data:`~zsip.perception.obstacles.FREE_RADIUS_M` (1 cm)
+of another object is not offered, neither to start or end a push nor to put
+the object down (the prompt's list of tiles names only the offered ones; the
+image still shows all 25). Other objects are
+:func:`zsip.perception.obstacles.obstacle_mask` from depth above the table,
+the target left out (``PlanStep.obstacles(..., listed=False)``: depth only,
+so that an open box's floor stays a place to put things) — what every method
+gets, never the simulator's segmentation.
+
 A tile or keypoint that was not offered is re-asked with the valid options.
 Each decision is a typed question (:mod:`zsip.agent.questions.marks`): a tile
 means its centre in 3-D (on the push plane, or on the surface seen there for
@@ -31,9 +41,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
-from PIL import Image
 
 from zsip.agent.policy import PlanStep, Policy, PolicyError, QuestionHandler
 from zsip.agent.questions import MokaGraspQuestion, MokaLiftQuestion, MokaPushQuestion, Option, Picture
@@ -41,7 +49,8 @@ from zsip.agent.questions.zsip import keypoint_options
 from zsip.baselines.methods import Method, register_method
 from zsip.perception.geometry import point_on_plane
 from zsip.perception.keypoints import Keypoint, grasp_keypoints
-from zsip.perception.overlay import GRID_COLOUR, LabelPlacer, draw_keypoints, draw_label
+from zsip.perception.obstacles import free_at, free_radius_px
+from zsip.perception.overlay import GRID_COLOUR, Canvas, keypoints_onto
 from zsip.perception.to3d import grasp_to_3d, object_top, push_height, surface_point
 
 COLUMNS = "ABCDE"
@@ -107,22 +116,26 @@ class TileGrid:
         return [float(np.linalg.norm(np.asarray(self.centre(n)) - p)) for n in self.names()]
 
 
-def draw_tiles(rgb: np.ndarray, tiles: TileGrid) -> np.ndarray:
-    """``rgb`` with the tile grid's lines and each tile's name in its top-left corner."""
-    out = np.ascontiguousarray(rgb.copy())
-    h, w = out.shape[:2]
+def tiles_onto(cv: Canvas, tiles: TileGrid, priority: int = 1) -> None:
+    """The tile grid's lines on ``cv`` and each tile's name inside its tile, top-left where it is free."""
+    h, w = cv.h, cv.w
     for i in range(1, len(tiles.columns)):
-        x = int(round(i * tiles.tile_w - 0.5))
-        cv2.line(out, (x, 0), (x, h - 1), GRID_COLOUR, 1, cv2.LINE_AA)
+        x = i * tiles.tile_w - 0.5
+        cv.line((x, 0), (x, h - 1), GRID_COLOUR, 1, casing=False)
     for j in range(1, tiles.rows):
-        y = int(round(j * tiles.tile_h - 0.5))
-        cv2.line(out, (0, y), (w - 1, y), GRID_COLOUR, 1, cv2.LINE_AA)
-    img = Image.fromarray(out)
-    placer = LabelPlacer(out.shape)
+        y = j * tiles.tile_h - 0.5
+        cv.line((0, y), (w - 1, y), GRID_COLOUR, 1, casing=False)
     for name in tiles.names():
-        x0, y0, _, _ = tiles.box(name)
-        draw_label(img, placer, (max(x0, 0.0), max(y0, 0.0)), name, TILE_COLOUR, size=14)
-    return np.asarray(img)
+        x0, y0, x1, y1 = tiles.box(name)
+        cv.label(name, tiles.centre(name), "tile", "tile", region=(max(x0, 0.0) + 1, max(y0, 0.0) + 1, x1 - 1, y1 - 1),
+                 priority=priority)
+
+
+def draw_tiles(rgb: np.ndarray, tiles: TileGrid) -> np.ndarray:
+    """``rgb`` with the tile grid's lines and each tile's name in its top-left corner (or where it is free)."""
+    cv = Canvas(rgb)
+    tiles_onto(cv, tiles)
+    return cv.finish()
 
 
 @dataclass
@@ -151,8 +164,10 @@ def mark(rgb: np.ndarray, mask: np.ndarray) -> MokaMarks:
         kps = grasp_keypoints(mask)
     except ValueError as exc:
         raise PolicyError(f"no keypoints on the target: {exc}") from exc
-    image = draw_keypoints(draw_tiles(rgb, tiles), kps, mask)
-    return MokaMarks(image, tiles, kps, np.asarray(mask, bool))
+    cv = Canvas(rgb, mask)  # one placement for the tile names and the keypoint labels together
+    tiles_onto(cv, tiles)
+    keypoints_onto(cv, kps, mask)
+    return MokaMarks(cv.finish(), tiles, kps, np.asarray(mask, bool))
 
 
 # ------------------------------------------------------------------ prompts
@@ -186,8 +201,10 @@ PROMPTS = {
 }
 
 
-def moka_prompt(kind: str, marks: MokaMarks) -> str:
-    return (PROMPTS[kind].replace("{tiles}", ", ".join(marks.tile_options()))
+def moka_prompt(kind: str, marks: MokaMarks, tiles: tuple[Option, ...] | None = None) -> str:
+    """The prompt of ``kind``, listing the offered ``tiles`` (all of them when None) and the keypoints."""
+    names = marks.tile_options() if tiles is None else [o.id for o in tiles]
+    return (PROMPTS[kind].replace("{tiles}", ", ".join(names))
             .replace("{keypoints}", ", ".join(marks.keypoint_options())))
 
 
@@ -201,10 +218,19 @@ def _content(step: PlanStep, marks: MokaMarks) -> tuple:
     return ("\n".join(text), Picture("Marked image:", marks.image))
 
 
-def _tiles(marks: MokaMarks, point_of) -> tuple[Option, ...]:
-    """Every tile as an option whose meaning is ``point_of(tile centre pixel)`` (None where it meets no plane)."""
+def free_tiles(step: PlanStep, marks: MokaMarks, label: str | None = None) -> list[str]:
+    """The tiles whose centre is free table: no other object within 1 cm (all, if none is)."""
+    obstacles = step.obstacles(marks.mask, label, listed=False)
+    centres = [marks.tiles.centre(n) for n in marks.tiles.names()]
+    ok = free_at(obstacles, centres, free_radius_px(step.frame, marks.mask))
+    names = [n for n, f in zip(marks.tiles.names(), ok) if f]
+    return names or marks.tiles.names()
+
+
+def _tiles(marks: MokaMarks, point_of, offered: list[str] | None = None) -> tuple[Option, ...]:
+    """The ``offered`` tiles (all by default) as options meaning ``point_of(tile centre pixel)`` (None off any plane)."""
     out = []
-    for name in marks.tiles.names():
+    for name in marks.tiles.names() if offered is None else offered:
         c = marks.tiles.centre(name)
         try:
             p = tuple(float(v) for v in point_of(c))
@@ -234,8 +260,9 @@ class MokaGraspHandler(MokaLiftHandler):
 
     def question(self, step: PlanStep):
         marks, label, kps = self.marks(step)
-        tiles = _tiles(marks, lambda px: surface_point(step.frame, px))
-        q = MokaGraspQuestion(moka_prompt(self.kind, marks), _content(step, marks), step.frame, label, kps, tiles)
+        tiles = _tiles(marks, lambda px: surface_point(step.frame, px), free_tiles(step, marks, label))
+        q = MokaGraspQuestion(moka_prompt(self.kind, marks, tiles), _content(step, marks), step.frame, label, kps,
+                              tiles)
         return q, {"moka": marks.image}, label
 
 
@@ -246,8 +273,9 @@ class MokaPushHandler(QuestionHandler):
         mask, label = step.target()
         marks = mark(step.frame.rgb, mask)
         z = push_height(object_top(step.frame, mask))
-        tiles = _tiles(marks, lambda px: (*point_on_plane(px, step.frame.camera, z)[:2], z))
-        q = MokaPushQuestion(moka_prompt(self.kind, marks), _content(step, marks), step.frame, label, tiles)
+        tiles = _tiles(marks, lambda px: (*point_on_plane(px, step.frame.camera, z)[:2], z),
+                       free_tiles(step, marks, label))
+        q = MokaPushQuestion(moka_prompt(self.kind, marks, tiles), _content(step, marks), step.frame, label, tiles)
         return q, {"moka": marks.image}, label
 
 

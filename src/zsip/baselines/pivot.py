@@ -16,6 +16,16 @@ times in all. The answer is the mean of the last chosen three.
   look from: the camera goes 0.35 m above the chosen table point and looks at
   the target's 3-D centre (:func:`~zsip.sim.poses.look_at_pose`).
 
+Free table (issue 18): an arrow whose tail (where the fingers come down) lies
+on another object is moved, whole, so that its tail lies on the nearest free
+table; a place candidate on another object is moved to the nearest free table
+(:func:`zsip.perception.obstacles.nearest_free`, 1 cm from any obstacle).
+Other objects are :func:`zsip.perception.obstacles.obstacle_mask` from depth
+above the table, the target left out (``PlanStep.obstacles(..., listed=False)``:
+depth only, so that an open box's floor stays a place to put things) — what
+every method gets, never the simulator's segmentation. Sampling and prompts
+are otherwise PIVOT's.
+
 Only the numbers offered are accepted (a number not offered is re-asked).
 Each round is a typed :class:`~zsip.agent.questions.PivotQuestion` whose
 candidates carry their world meaning (a 3-D push, grasp, place or camera
@@ -27,16 +37,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
-from PIL import Image
 
 from zsip.agent.policy import ActionHandler, PlannedAction, PlanStep, Policy, PolicyError, picture_index
 from zsip.agent.questions import Option, Picture, PivotQuestion
 from zsip.agent.questions.zsip import GraspAt
 from zsip.baselines.methods import Method, register_method
 from zsip.perception.geometry import mask_depth, metres_to_pixels, point_on_object, point_on_plane
-from zsip.perception.overlay import LabelPlacer, draw_label, outline, subpixel
+from zsip.perception.obstacles import free_radius_px, nearest_free
+from zsip.perception.overlay import Canvas, PlateStyle
 from zsip.perception.to3d import grasp_to_3d, object_top, push_height, surface_point
 from zsip.sim.poses import look_at_pose
 from zsip.types import Lift, MoveCamera, PickPlace, Push
@@ -86,6 +95,7 @@ class PivotRun:
     reasks: int = 0
     chosen: list[list[int]] = field(default_factory=list)
     questions: list = field(default_factory=list)
+    images_sent: int = 0
 
 
 # ------------------------------------------------------------------ the Gaussian
@@ -103,22 +113,35 @@ def sample(rng: np.random.Generator, mean: np.ndarray, cov: np.ndarray, n: int) 
 
 
 # ------------------------------------------------------------------ drawing
+PIVOT_COLOURS = ((255, 220, 0), (0, 200, 255), (255, 90, 200), (120, 240, 60), (255, 140, 0), (175, 125, 255),
+                 (0, 225, 170), (255, 70, 70), (90, 150, 255), (255, 255, 255))
+
+
 def draw_candidates(rgb: np.ndarray, pixels: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
-    """Numbered arrows (N x 4) or circles (N x 2) on the image."""
-    out = outline(rgb, mask) if mask is not None else np.ascontiguousarray(rgb.copy())
-    arrows = pixels.shape[1] == 4
-    for p in pixels:
-        if arrows:
-            cv2.arrowedLine(out, subpixel(p[:2]), subpixel(p[2:]), (255, 220, 0), 2, cv2.LINE_AA, shift=4, tipLength=0.15)
-        else:
-            cv2.circle(out, subpixel(p), 7 * 16, (0, 0, 0), 2, cv2.LINE_AA, shift=4)
-            cv2.circle(out, subpixel(p), 5 * 16, (255, 40, 200), -1, cv2.LINE_AA, shift=4)
-    img = Image.fromarray(out)
-    placer = LabelPlacer(out.shape, mask)
-    for i, p in enumerate(pixels):
-        anchor = p[2:] if arrows else p
-        draw_label(img, placer, anchor, str(i + 1), (255, 255, 255), size=16)
-    return np.asarray(img)
+    """Numbered arrows (N x 4) or circles (N x 2) on the image.
+
+    Each arrow has its own colour (tail ring, shaft, head, and its number's
+    plate border), its number beyond its head; circles are magenta dots with
+    the number beside. Labels are placed by :class:`~zsip.perception.overlay.Canvas`.
+    """
+    cv = Canvas(rgb, mask)
+    pixels = np.asarray(pixels, float)
+    if pixels.ndim != 2 or pixels.shape[1] not in (2, 4):
+        raise ValueError(f"candidates must be N x 4 (arrows) or N x 2 (points), got shape {pixels.shape}")
+    if pixels.shape[1] == 4:
+        colours = [PIVOT_COLOURS[i % len(PIVOT_COLOURS)] for i in range(len(pixels))]
+        heads = [cv.arrow(p[:2], p[2:], c, c) for p, c in zip(pixels, colours)]
+        for p, c in zip(pixels, colours):
+            cv.ring(p[:2], cv.px(3.5), c, max(1, round(2 * cv.unit)))
+        for i, (p, c, head) in enumerate(zip(pixels, colours, heads)):
+            u = p[2:] - p[:2]
+            cv.label(str(i + 1), p[2:], PlateStyle((255, 255, 255), (0, 0, 0), c, 3), "pivot_arrow",
+                     mark_r=cv.px(4.0), mark_box=head, prefer=u if np.hypot(*u) > 1e-6 else None)
+    else:
+        boxes = [cv.dot(p, cv.px(5.0), (255, 40, 200)) for p in pixels]
+        for i, (p, box) in enumerate(zip(pixels, boxes)):
+            cv.label(str(i + 1), p, "pivot", "pivot_point", mark_r=(box[2] - box[0]) / 2, mark_box=box)
+    return cv.finish()
 
 
 # ------------------------------------------------------------------ the handlers
@@ -153,6 +176,7 @@ def run_pivot(step: PlanStep, stage: str, mean, cov, to_3d, *, mask=None, label=
         idx = asked.answer
         run.replies += asked.replies
         run.reasks += asked.reasks
+        run.images_sent += asked.images_sent
         run.images.append(image)
         run.chosen.append(idx)
         run.questions.append(q)
@@ -178,7 +202,7 @@ def _planned(kind: str, action, detail: str, choice, images: dict, run: PivotRun
     runs = (run, *more)
     return PlannedAction(kind, action, detail, choice, images, run.questions[-1].system,
                          [r for x in runs for r in x.replies], sum(x.reasks for x in runs), label,
-                         [q for x in runs for q in x.questions])
+                         [q for x in runs for q in x.questions], sum(x.images_sent for x in runs))
 
 
 class PivotPushHandler(ActionHandler):
@@ -198,17 +222,22 @@ class PivotPushHandler(ActionHandler):
         length = cfg.push_m * px_per_m + r
         mean = np.concatenate([centroid - r * dirs, centroid - r * dirs + length * dirs])
         cov = np.diag([r ** 2, r ** 2, length ** 2, length ** 2])
+        obstacles, free_px = step.obstacles(mask, label, listed=False), free_radius_px(frame, mask)
         done = []
 
         def first(c):  # the first round: arrows all round the target
             if done:
-                return c
+                return off_obstacles(c)
             done.append(True)
             n = len(c)
             ang = rng.uniform(0, 2 * np.pi) + np.arange(n) * 2 * np.pi / n
             u = np.column_stack([np.cos(ang), np.sin(ang)])
             s = centroid - r * rng.uniform(0.8, 1.3, n)[:, None] * u
-            return np.hstack([s, s + length * rng.uniform(0.7, 1.4, n)[:, None] * u])
+            return off_obstacles(np.hstack([s, s + length * rng.uniform(0.7, 1.4, n)[:, None] * u]))
+
+        def off_obstacles(c):  # an arrow whose tail is on another object moves, whole, onto free table
+            tails = nearest_free(obstacles, c[:, :2], free_px)
+            return np.hstack([tails, c[:, 2:] + (tails - c[:, :2])])
 
         def to_3d(c):
             a, b = point_on_plane(c[:2], frame.camera, z), point_on_plane(c[2:], frame.camera, z)
@@ -259,8 +288,11 @@ class PivotGraspHandler(PivotLiftHandler):
         run, at, label = self.grasp(step)
         frame = step.frame
         h, w = frame.rgb.shape[:2]
+        mask = step.target()[0]
+        obstacles, free_px = step.obstacles(mask, label, listed=False), free_radius_px(frame, mask)
         place_run = run_pivot(step, "place", np.array([w / 2, h / 2]), np.diag([(w / 4) ** 2, (h / 4) ** 2]),
-                              lambda c: surface_point(frame, c), label=label)
+                              lambda c: surface_point(frame, c), label=label,
+                              postprocess=lambda c: nearest_free(obstacles, c, free_px))
         try:
             place = surface_point(frame, place_run.answer)
         except ValueError as exc:

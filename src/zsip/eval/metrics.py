@@ -83,6 +83,7 @@ def episode_metrics(scene, outcome, *, path_length_m: float, wall_s: float, usag
         "pe_m": None if pe is None else round(pe, 4),
         "oracle_hit": bool(pe is not None and pe <= OSR_MARGIN_M),
         "n_steps": len(outcome.steps),
+        "images_sent": sum(getattr(s, "images_sent", 0) for s in outcome.steps),
         **usage_metrics(usage, usage_before),
         "wall_s": round(wall_s, 2),
         "sim_s": round(float(scene.world.data.time), 2),

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from zsip.perception.sidecar import write_labels_for
 from zsip.sim.files import json_default, prepare_dir
 from zsip.types import Episode, Frame
 
@@ -24,6 +25,7 @@ class EpisodeWriter:
         """Store an image as ``images/NAME.png``; returns that path relative to the episode folder."""
         rel = f"images/{name}.png"
         Image.fromarray(rgb).save(self.out / rel)
+        write_labels_for(self.out / rel, rgb)  # an overlay's labels beside it, images/NAME.labels.json
         return rel
 
     def save_frame(self, name: str, frame: Frame) -> str:

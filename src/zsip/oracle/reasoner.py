@@ -36,7 +36,6 @@ from zsip.agent.questions import (
     GraspQuestion,
     LiftQuestion,
     MokaGraspQuestion,
-    MokaLiftQuestion,
     MokaPushQuestion,
     ObserveQuestion,
     PivotQuestion,
@@ -120,9 +119,12 @@ class OracleVLM(BaseVLM):
         scene = self.scene
         if scene.task.judged_on == "state":
             return bool(scene.evaluate(None))
-        goal = scene.task.goal
-        frame = q.cam2 if goal.camera == "cam2" else q.frame
-        return frame is not None and goal_visibility(scene.world, goal, frame).visible
+        goal = scene.goal  # with the words a text face shows, for the OCR to read
+        if goal.camera == "cam2":
+            return q.cam2 is not None and goal_visibility(scene.world, goal, q.cam2).visible
+        # occlusion is judged on the full view; size and legibility in any image it was given (the zoom too)
+        views = [q.zoom] if getattr(q, "zoom", None) is not None else []
+        return goal_visibility(scene.world, goal, q.frame, views=views).visible
 
     def _visible_objects(self, q: AnalyserQuestion) -> list[str]:
         frame = q.frame
@@ -206,7 +208,7 @@ class OracleVLM(BaseVLM):
         return keypoints[self.pick(scores, noisy)]
 
     @answer.register
-    def _(self, q: LiftQuestion, noisy: bool):
+    def _(self, q: LiftQuestion, noisy: bool):  # MOKA's lift too: the same keypoints, its own reply fields
         kp = self._keypoint(q.keypoints, q.target, noisy)
         return q.reply_model(thought=f"Keypoint {kp.id} is a stable place to grasp the target.", keypoint=kp.id)
 
@@ -229,14 +231,19 @@ class OracleVLM(BaseVLM):
         if isinstance(step, MoveCamera):
             pos = np.asarray(step.pose.pos)
             axis = step.pose.matrix()[:3, 2]
-            gx, gy = (float(np.clip(v, 0, n)) for v in q.cube.grid.from_base((pos[0], pos[1], 0.0)))
+
+            def aim(layer: int) -> tuple[float, float]:  # where the expert's axis meets the layer: what to look at
+                z = q.cube.LAYERS_M[layer]
+                p = pos + axis * ((z - pos[2]) / axis[2]) if axis[2] < -1e-6 else pos
+                return tuple(float(np.clip(v, 0, n)) for v in q.cube.grid.from_base((p[0], p[1], z)))
 
             def miss(layer: int, orient: int) -> float:  # how far the choice's pose is from the expert's
-                T = q.pose(gx, gy, layer, orient).matrix()
+                T = q.pose(*aim(layer), layer, orient).matrix()
                 return float(np.linalg.norm(T[:3, 3] - pos) + 0.2 * (1.0 - T[:3, 2] @ axis))
 
             choices = [(layer, orient) for layer in range(3) for orient in range(3)]
             layer, orient = choices[int(np.argmin([miss(*c) for c in choices]))]
+            gx, gy = aim(layer)
         else:
             gx, gy, layer, orient = n / 2, n / 2, 1, 0
         if self._wrong(noisy):
@@ -275,11 +282,6 @@ class OracleVLM(BaseVLM):
         post = self._nearest(q.tiles, end, noisy, off_course)
         return q.reply_model(thought=f"Pushing from tile {pre.id} to tile {post.id} moves the target off what the "
                              "question asks about.", pre_contact_tile=pre.id, post_contact_tile=post.id)
-
-    @answer.register
-    def _(self, q: MokaLiftQuestion, noisy: bool):
-        kp = self._keypoint(q.keypoints, q.target, noisy)
-        return q.reply_model(thought=f"Keypoint {kp.id} is a stable place to grasp the target.", keypoint=kp.id)
 
     @answer.register
     def _(self, q: MokaGraspQuestion, noisy: bool):

@@ -32,6 +32,11 @@ class EnhancedObservation:
     keypoints: list[Keypoint] = field(default_factory=list)
     grid: TableGrid | None = None
     cube: ObserveCube | None = None
+    labels: list = field(default_factory=list)  # the overlay's drawn labels (overlay.Label): text, mark, box
+
+    def __post_init__(self):
+        if not self.labels:
+            self.labels = overlay.labels_of(self.image) or []
 
     def options(self) -> list[str]:
         """The names of the choices drawn (what a reply may name)."""
@@ -44,8 +49,12 @@ class EnhancedObservation:
 
 def annotate(rgb: np.ndarray, mode: str, mask=None, camera: CameraInfo | None = None,
              depth: np.ndarray | None = None, grid_spec: GridSpec = GridSpec(), both_directions: bool = False,
-             marker: MarkerPose | None = None, **line_options) -> EnhancedObservation:
-    """Annotate ``rgb`` in ``mode``; ``push``/``grasp`` need the target's ``mask``, ``grid``/``cube`` the ``camera``."""
+             marker: MarkerPose | None = None, keypoints: list[Keypoint] | None = None,
+             **line_options) -> EnhancedObservation:
+    """Annotate ``rgb`` in ``mode``; ``push``/``grasp`` need the target's ``mask``, ``grid``/``cube`` the ``camera``.
+
+    ``keypoints`` (grasp mode): draw these instead of the mask's own (the
+    graspable ones, moved where their grasps are: :func:`zsip.perception.to3d.keypoint_grasps`)."""
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; modes: {', '.join(MODES)}")
     if mode in ("push", "grasp"):
@@ -59,7 +68,7 @@ def annotate(rgb: np.ndarray, mode: str, mask=None, camera: CameraInfo | None = 
             lines = compute_pushlines(mask, depth=depth, camera=camera, both_directions=both_directions,
                                       **line_options)
             return EnhancedObservation(mode, overlay.draw_pushlines(rgb, lines, mask), mask, pushlines=lines)
-        kps = grasp_keypoints(mask)
+        kps = grasp_keypoints(mask) if keypoints is None else list(keypoints)
         return EnhancedObservation(mode, overlay.draw_keypoints(rgb, kps, mask), mask, keypoints=kps)
     if camera is None:
         raise ValueError(f"{mode} mode needs the camera intrinsics (and pose) to place the grid")

@@ -189,8 +189,11 @@ class CubeChoice:
 class ObserveCube:
     """The paper's 3-D cube for camera moves: a 3 x 3 grid over the table grid's area, in three layers.
 
-    The camera stops ``height`` (35 cm) above the chosen vertex at the chosen
-    layer, looking down, rolled by the chosen orientation.
+    The camera looks **at** the chosen vertex of the chosen layer: its optical
+    axis passes through that point, from ``height`` (35 cm) above it, rolled
+    by the chosen orientation (at roll 0 straight down, the paper's "35 cm
+    above the vertex"; rolled 35 degrees it stands 24.5 cm to the side, so
+    that it still looks at the point it was aimed at, not 24.5 cm past it).
     """
 
     LAYERS_M = (0.0, 0.10, 0.20)
@@ -217,5 +220,14 @@ class ObserveCube:
     def camera_pose(self, choice: CubeChoice) -> Pose:
         """The cam1 optical-frame pose (base frame) of a cube choice."""
         self.check(choice)
-        point = self.grid.to_base(choice.vertex_x, choice.vertex_y, self.LAYERS_M[choice.vertex_z])
-        return observe_pose(point, self.ROLLS_DEG[choice.orient_x], self.height)
+        point = self.look_at(choice)
+        pose = observe_pose(point, self.ROLLS_DEG[choice.orient_x], self.height)
+        axis = pose.matrix()[:3, 2]
+        # back along the optical axis to ``height`` above the point: the axis passes through it
+        pos = point - axis * (self.height / max(-axis[2], 1e-6))
+        return Pose(tuple(float(v) for v in pos), pose.quat)
+
+    def look_at(self, choice: CubeChoice) -> np.ndarray:
+        """The base-frame point a choice aims the camera at: the vertex at its layer's height."""
+        self.check(choice)
+        return self.grid.to_base(choice.vertex_x, choice.vertex_y, self.LAYERS_M[choice.vertex_z])

@@ -1,15 +1,58 @@
-"""The annotated images the VLM sees: push lines with P/D labels, keypoints, the table grid, the observe cube.
+"""The annotated images a model sees: push lines, grasp keypoints, the table grid, the observe cube, and the
+drawing parts every other method's marks use (MOKA tiles, PIVOT candidates).
 
-Lines and circles are drawn anti-aliased with OpenCV; text with Pillow, in
-white with a dark outline so it reads on any background. Labels are placed
-greedily: each tries positions around its anchor, nearest first, and takes
-the first that stays inside the image, overlaps no label already placed and
-covers little of the target object.
+Marks and labels
+----------------
+Every overlay is drawn on a :class:`Canvas`: its marks first (dots, hollow
+rings, arrow heads, strokes), then all its labels at once by one placement
+(:func:`place_labels`), so that a reader can attach every label to its mark:
+
+* **No label box overlaps another label box, any mark, or the target's
+  outline** (hard constraints).  Each label tries candidate positions on rings
+  around its mark (16 directions, distances from touching the mark outwards);
+  a candidate costs its distance from the mark, its turn away from the label's
+  preferred side (behind a push start, beyond a push end, outwards from the
+  object for a keypoint, the same corner for every grid vertex), the share of
+  the target and of drawn strokes it covers, and a leader line's crossings.
+  Labels are placed greedily, most constrained first, each avoiding the best
+  spots the labels still to come would want; one repair pass then re-places
+  each label with all others fixed.
+* **A label moved away from its mark keeps a thin leader line to it.**
+* **Plates**: dark text on a light plate with a coloured border, or light text
+  on a dark plate, in DejaVu Sans Bold (shipped with matplotlib), with a cap
+  height of :func:`cap_px` (15 px on a 480-row image, never under 14 px):
+  sizes follow the image's height, not fixed pixels, so a larger render keeps
+  the same proportions.
+* Grid and cube vertex labels are optional: one that finds no free place near
+  its vertex is left out (the grid's other labels give its coordinates);
+  every other label is always drawn.
+
+Push starts are hollow red rings with white plates (dark text, red border),
+push ends cyan arrow heads with navy plates (white text), so start and end
+differ at a glance; grasp keypoints are filled magenta dots in white rings
+with yellow plates, a shape no push line uses. The ids stay those the prompts
+name (``P3`` for a push line by its start, ``P2`` for a keypoint).
+
+What was drawn
+--------------
+Each drawing function returns the image as a plain ``numpy`` array and
+records, for that very array, the list of :class:`Label` it drew
+(:func:`labels_of`); an image drawn on another overlay's output keeps the
+earlier labels in its list and avoids their boxes. Writers save the list
+beside the PNG (:func:`zsip.perception.sidecar.write_labels_for`) as JSON:
+``[{"text", "mark_px": [x, y], "box_px": [x0, y0, x1, y1], ...}]`` with
+``box_px`` in pixel edges (x0, y0 inclusive, x1, y1 exclusive).
 """
 
 from __future__ import annotations
 
 import functools
+import importlib.util
+import math
+import threading
+import weakref
+from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -19,21 +62,610 @@ from zsip.perception.grid import ObserveCube, TableGrid
 from zsip.perception.keypoints import Keypoint
 from zsip.perception.pushlines import PushLine
 
-P_COLOUR = (255, 60, 40)  # pre-contact
-D_COLOUR = (40, 200, 255)  # post-contact
+P_COLOUR = (235, 40, 30)  # pre-contact (push start): hollow ring, white plate, red border
+D_COLOUR = (40, 200, 255)  # post-contact (push end): arrow head, navy plate
 LINE_COLOUR = (255, 220, 0)
 KEY_COLOUR = (255, 40, 200)
 GRID_COLOUR = (255, 255, 255)
 OUTLINE_COLOUR = (0, 255, 120)
+CASING = (15, 15, 15)  # the dark edge around strokes and marks, so they read on light and dark surfaces
+
+REFERENCE_HEIGHT = 480  # mark sizes are given for a 480-row image and scale with the height
+CAP_FRACTION = 15 / 480
+MIN_CAP_PX = 14
 
 
-@functools.lru_cache(maxsize=8)
+def cap_px(height: int) -> int:
+    """The cap height of label text on an image ``height`` rows tall (15 px at 480 rows, at least 14)."""
+    return max(MIN_CAP_PX, int(round(height * CAP_FRACTION)))
+
+
+# ------------------------------------------------------------------ fonts and plates
+@functools.lru_cache(maxsize=1)
+def _font_path() -> str | None:
+    """DejaVu Sans Bold from matplotlib's data (a dependency), found without importing matplotlib."""
+    spec = importlib.util.find_spec("matplotlib")
+    for root in (spec.submodule_search_locations or []) if spec else []:
+        path = Path(root) / "mpl-data" / "fonts" / "ttf" / "DejaVuSans-Bold.ttf"
+        if path.is_file():
+            return str(path)
+    return None
+
+
+@functools.lru_cache(maxsize=32)
 def _font(size: int):
-    return ImageFont.load_default(size=size)
+    path = _font_path()
+    return ImageFont.truetype(path, size) if path else ImageFont.load_default(size=size)
 
 
+@functools.lru_cache(maxsize=32)
+def font_for_cap(cap: int):
+    """The label font whose capital letters are ``cap`` pixels tall."""
+    size = max(6, int(cap / 0.73))
+    while True:
+        f = _font(size)
+        _, top, _, bottom = f.getbbox("H")
+        if bottom - top >= cap or size > 4 * cap:
+            return f
+        size += 1
+
+
+@dataclass(frozen=True)
+class PlateStyle:
+    """How a label is drawn: text colour on a plate with a border (``alpha`` is the plate's opacity)."""
+
+    fill: tuple
+    text: tuple
+    border: tuple
+    border_px: int = 2
+    alpha: float = 1.0
+
+
+STYLES: dict[str, PlateStyle] = {
+    "push_start": PlateStyle((255, 255, 255), (0, 0, 0), P_COLOUR),
+    "push_end": PlateStyle((18, 30, 86), (255, 255, 255), D_COLOUR),
+    "keypoint": PlateStyle((255, 238, 130), (0, 0, 0), KEY_COLOUR),
+    "grid": PlateStyle((255, 255, 255), (0, 0, 0), (40, 40, 40), 1, 0.9),
+    "cube": PlateStyle((255, 255, 255), (0, 0, 0), ObserveCube.LAYER_COLOURS[0], 2, 0.9),
+    "tile": PlateStyle((28, 28, 28), (255, 240, 140), (255, 230, 80), 1, 0.92),
+    "pivot": PlateStyle((255, 255, 255), (0, 0, 0), (30, 30, 30)),
+}
+
+
+def style(name_or_style) -> PlateStyle:
+    if isinstance(name_or_style, PlateStyle):
+        return name_or_style
+    return STYLES[name_or_style]
+
+
+@functools.lru_cache(maxsize=4096)
+def plate(text: str, plate_style: PlateStyle, cap: int) -> np.ndarray:
+    """``text`` on its plate as an H x W x 4 uint8 RGBA patch (cached: the same labels recur every step)."""
+    font = font_for_cap(cap)
+    _, cap_top, _, base = font.getbbox("H")
+    x0, y0, x1, y1 = font.getbbox(text)
+    top, bottom = min(y0, cap_top), max(y1, base)
+    b = plate_style.border_px
+    px, py = max(4, round(0.45 * cap)), max(2, round(0.2 * cap))
+    h = (bottom - top) + 2 * (py + b)
+    w = max((x1 - x0) + 2 * (px + b), round(1.6 * h))  # never square: a boxed digit reads as a glyph in a box
+    px = (w - (x1 - x0)) // 2 - b
+    patch = Image.new("RGBA", (w, h), (0, 0, 0, 0))
+    draw = ImageDraw.Draw(patch)
+    fill = (*plate_style.fill, int(round(255 * plate_style.alpha)))
+    radius = max(2, round(0.2 * cap))
+    draw.rounded_rectangle((0, 0, w - 1, h - 1), radius=radius, fill=fill,
+                           outline=(*plate_style.border, 255) if b else None, width=b)
+    draw.text((b + px - x0, b + py - top), text, font=font, fill=(*plate_style.text, 255))
+    out = np.asarray(patch).copy()
+    out.setflags(write=False)
+    return out
+
+
+def paste(out: np.ndarray, patch: np.ndarray, x: int, y: int) -> None:
+    """Alpha-blend an RGBA ``patch`` onto ``out`` (H x W x 3, in place) with its top-left at (x, y)."""
+    h, w = patch.shape[:2]
+    H, W = out.shape[:2]
+    x0, y0, x1, y1 = max(x, 0), max(y, 0), min(x + w, W), min(y + h, H)
+    if x1 <= x0 or y1 <= y0:
+        return
+    p = patch[y0 - y:y1 - y, x0 - x:x1 - x]
+    a = p[..., 3:4].astype(np.float32) / 255.0
+    region = out[y0:y1, x0:x1].astype(np.float32)
+    out[y0:y1, x0:x1] = (p[..., :3] * a + region * (1.0 - a) + 0.5).astype(np.uint8)
+
+
+# ------------------------------------------------------------------ what was drawn
+@dataclass
+class Label:
+    """One drawn label: its text, its mark's pixel, its plate's box (pixel edges), and how it was drawn."""
+
+    text: str
+    mark_px: tuple[float, float]
+    box_px: tuple[int, int, int, int]
+    kind: str = ""
+    mark_box_px: tuple[float, float, float, float] | None = None  # the mark's own extent, when it is a dot/head
+    leader: bool = False
+
+    def to_dict(self) -> dict:
+        return {"text": self.text, "mark_px": [round(float(v), 1) for v in self.mark_px],
+                "box_px": [int(v) for v in self.box_px], "kind": self.kind,
+                "mark_box_px": None if self.mark_box_px is None else [round(float(v), 1) for v in self.mark_box_px],
+                "leader": bool(self.leader)}
+
+
+_DRAWN: dict[int, tuple[weakref.ref, list[Label]]] = {}
+_DRAWN_LOCK = threading.Lock()
+
+
+def _record(img: np.ndarray, labels: list[Label]) -> np.ndarray:
+    key = id(img)
+
+    def gone(_ref, key=key):
+        with _DRAWN_LOCK:
+            entry = _DRAWN.get(key)
+            if entry is not None and entry[0] is _ref:
+                del _DRAWN[key]
+
+    with _DRAWN_LOCK:
+        _DRAWN[key] = (weakref.ref(img, gone), list(labels))
+    return img
+
+
+def labels_of(img) -> list[Label] | None:
+    """The labels drawn on ``img`` when it is an overlay function's result (None for any other array)."""
+    with _DRAWN_LOCK:
+        entry = _DRAWN.get(id(img))
+    if entry is None or entry[0]() is not img:
+        return None
+    return list(entry[1])
+
+
+def labels_json(labels: list[Label]) -> list[dict]:
+    return [lb.to_dict() for lb in labels]
+
+
+def subpixel(p) -> tuple[int, int]:
+    """A float pixel as cv2's fixed-point point (use with ``shift=4``)."""
+    return int(round(p[0] * 16)), int(round(p[1] * 16))  # 4 fractional bits for cv2's shift
+
+
+def outline(rgb: np.ndarray, mask: np.ndarray, colour=OUTLINE_COLOUR) -> np.ndarray:
+    """``rgb`` with the target mask's outline drawn."""
+    out = np.ascontiguousarray(rgb.copy())
+    found, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    cv2.drawContours(out, found, -1, colour, 1, cv2.LINE_AA)
+    return out
+
+
+# ------------------------------------------------------------------ label placement
+@dataclass
+class LabelRequest:
+    """A label to place: text, its mark (pixel and radius), style, preferred side, and where it may go.
+
+    ``prefer`` is a direction (dx, dy) in image pixels the label would rather
+    lie towards; ``region`` (x0, y0, x1, y1) confines the label inside a box
+    (a tile's label stays in its tile, no leader); an ``optional`` label is
+    dropped when no free place lies within ``max_dist`` of its mark.
+    """
+
+    text: str
+    mark: tuple[float, float]
+    plate_style: PlateStyle
+    kind: str = ""
+    mark_r: float = 3.0
+    mark_box: tuple[float, float, float, float] | None = None
+    prefer: tuple[float, float] | None = None
+    prefer_weight: float = 1.0
+    region: tuple[float, float, float, float] | None = None
+    optional: bool = False
+    max_dist: float | None = None
+    priority: int = 0
+    size: tuple[int, int] = (0, 0)  # the plate's (w, h), filled in by the canvas
+    tick: bool = False  # always join label and mark with a short leader (grid vertices)
+    rim: float | None = None  # where a leader starts, from the mark's centre (default: mark_r)
+    max_turn_deg: float = 180.0  # the label's side may turn at most this far from ``prefer``
+
+
+def _integral(a: np.ndarray) -> np.ndarray:
+    return cv2.integral(np.ascontiguousarray(a, dtype=np.uint8), sdepth=cv2.CV_32S)
+
+
+def _box_sum(ii: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """Sum of the raster under each (x0, y0, x1, y1) integer box (clipped to the image)."""
+    H, W = ii.shape[0] - 1, ii.shape[1] - 1
+    x0 = np.clip(boxes[:, 0], 0, W)
+    y0 = np.clip(boxes[:, 1], 0, H)
+    x1 = np.clip(boxes[:, 2], 0, W)
+    y1 = np.clip(boxes[:, 3], 0, H)
+    return ii[y1, x1] - ii[y0, x1] - ii[y1, x0] + ii[y0, x0]
+
+
+def _overlaps(boxes: np.ndarray, others: np.ndarray, pad: float = 0.0) -> np.ndarray:
+    """K x M: whether candidate box k overlaps box m (``pad`` pixels of air required between them)."""
+    if len(others) == 0:
+        return np.zeros((len(boxes), 0), bool)
+    b, o = boxes[:, None, :], others[None, :, :]
+    return ((b[..., 0] < o[..., 2] + pad) & (b[..., 2] > o[..., 0] - pad)
+            & (b[..., 1] < o[..., 3] + pad) & (b[..., 3] > o[..., 1] - pad))
+
+
+def _segments_hit(p: np.ndarray, q: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """K x M: whether segment p[k] -> q[k] passes through box m (slab test)."""
+    if len(boxes) == 0 or len(p) == 0:
+        return np.zeros((len(p), len(boxes)), bool)
+    d = (q - p)[:, None, :]
+    o = p[:, None, :]
+    lo, hi = boxes[None, :, :2], boxes[None, :, 2:]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1, t2 = (lo - o) / d, (hi - o) / d
+    tmin = np.where(d == 0, np.where((o >= lo) & (o <= hi), -np.inf, np.inf), np.minimum(t1, t2))
+    tmax = np.where(d == 0, np.where((o >= lo) & (o <= hi), np.inf, -np.inf), np.maximum(t1, t2))
+    enter = np.maximum(tmin.max(axis=2), 0.0)
+    leave = np.minimum(tmax.min(axis=2), 1.0)
+    return enter < leave
+
+
+
+
+@functools.lru_cache(maxsize=256)
+def _rim(w: int, h: int, per_edge: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points on a w x h box's rim (relative to its top-left) and their outward normals: the 4 corners
+    (diagonal normals) and ``per_edge`` points along each edge. A candidate puts the mark at distance d
+    along the normal from one of them, so the label touches a ring of radius d around its mark, from the
+    cartographer's eight positions and sliding between them."""
+    r = 1 / math.sqrt(2)
+    q = [(0, 0), (w, 0), (w, h), (0, h)]
+    n = [(-r, -r), (r, -r), (r, r), (-r, r)]
+    for f in (np.arange(per_edge) + 0.5) / per_edge:
+        q += [(f * w, 0), (w, f * h), (f * w, h), (0, f * h)]
+        n += [(0, -1), (1, 0), (0, 1), (-1, 0)]
+    return np.array(q, float), np.array(n, float)
+
+_STEPS = np.array([0.0, 0.3, 0.6, 1.0, 1.5, 2.2, 3.0, 4.0, 5.5, 7.5, 10.0])  # in cap heights
+
+
+class _Placement:
+    """The placement problem of one canvas: candidates, hard constraints and costs (see the module's docstring)."""
+
+    def __init__(self, shape, cap: int, mark_boxes: np.ndarray, fixed_boxes: np.ndarray,
+                 edge: np.ndarray | None, cover: np.ndarray | None, strokes: np.ndarray | None):
+        self.h, self.w = shape[:2]
+        self.cap = cap
+        self.gap = max(2.0, 0.15 * cap)
+        self.pad = 2.0  # air between two plates
+        self.marks = mark_boxes.reshape(-1, 4).astype(float)
+        self.fixed = fixed_boxes.reshape(-1, 4).astype(float)
+        self.edge_ii = None if edge is None else _integral(edge)
+        self.cover_ii = None if cover is None else _integral(cover)
+        self.strokes_ii = None if strokes is None else _integral(strokes)
+
+    # -- candidates
+    def candidates(self, req: LabelRequest, far: bool = False) -> np.ndarray:
+        w, h = req.size
+        if req.region is not None:
+            rx0, ry0, rx1, ry1 = req.region
+            inset = 2.0
+            step = max(2.0, 0.35 * self.cap)
+            xs = np.arange(rx0 + inset, max(rx0 + inset, rx1 - inset - w) + 0.1, step)
+            ys = np.arange(ry0 + inset, max(ry0 + inset, ry1 - inset - h) + 0.1, step)
+            gx, gy = np.meshgrid(xs, ys)
+            x0, y0 = np.round(gx.ravel()), np.round(gy.ravel())
+            return np.column_stack([x0, y0, x0 + w, y0 + h]), np.zeros((len(x0), 2))
+        steps = _STEPS * self.cap
+        if far:
+            steps = np.concatenate([steps, np.linspace(12, 40, 8) * self.cap])
+        if req.max_dist is not None:
+            steps = steps[steps <= req.max_dist]
+        q, nrm = _rim(w, h, 9 if far else 5)
+        d = steps[:, None, None] + req.mark_r + self.gap
+        origin = np.asarray(req.mark, float)[None, None, :] - d * nrm[None] - q[None]
+        x0, y0 = np.round(origin[..., 0]).ravel(), np.round(origin[..., 1]).ravel()
+        dirs = np.broadcast_to(-nrm[None], origin.shape).reshape(-1, 2)  # from the mark towards the label
+        return np.column_stack([x0, y0, x0 + w, y0 + h]), dirs
+
+    def static(self, req: LabelRequest, boxes: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(valid, cost) of each candidate against everything but the other labels."""
+        valid = (boxes[:, 0] >= 0) & (boxes[:, 1] >= 0) & (boxes[:, 2] <= self.w) & (boxes[:, 3] <= self.h)
+        if req.region is not None:
+            rx0, ry0, rx1, ry1 = req.region
+            valid &= (boxes[:, 0] >= rx0) & (boxes[:, 1] >= ry0) & (boxes[:, 2] <= rx1 + 0.5) & (boxes[:, 3] <= ry1 + 0.5)
+        ib = boxes.astype(np.int64)
+        valid &= ~_overlaps(boxes, self.marks, 1.0).any(axis=1)
+        valid &= ~_overlaps(boxes, self.fixed, self.pad).any(axis=1)
+        if self.edge_ii is not None:
+            valid &= _box_sum(self.edge_ii, ib) == 0
+        area = np.maximum((boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1]), 1.0)
+        mx, my = req.mark
+        if req.region is not None:  # inside its tile: the nearer the tile's top-left corner the better
+            cost = 0.2 * np.hypot(boxes[:, 0] - req.region[0], boxes[:, 1] - req.region[1])
+        else:
+            dx = np.maximum.reduce([boxes[:, 0] - mx, np.zeros(len(boxes)), mx - boxes[:, 2]])
+            dy = np.maximum.reduce([boxes[:, 1] - my, np.zeros(len(boxes)), my - boxes[:, 3]])
+            dist = np.hypot(dx, dy)
+            cost = dist.copy()
+            if req.prefer is not None:
+                px, py = req.prefer
+                n = math.hypot(px, py)
+                if n > 1e-9:  # the side of the label the mark touches (a corner counts as its diagonal)
+                    cos = (dirs[:, 0] * px + dirs[:, 1] * py) / n
+                    cost += req.prefer_weight * 0.75 * self.cap * (1.0 - cos)
+                    if req.max_turn_deg < 180.0:
+                        valid &= cos >= math.cos(math.radians(req.max_turn_deg)) - 1e-6
+            if not req.optional:  # an optional label never gets a leader: it stays beside its mark or is left out
+                cost += np.where(dist > req.mark_r + self.gap + 0.45 * self.cap, 0.6 * self.cap, 0.0)
+        if self.cover_ii is not None:
+            cost += 3.0 * self.cap * _box_sum(self.cover_ii, ib) / area
+        if self.strokes_ii is not None:
+            cost += 1.0 * self.cap * _box_sum(self.strokes_ii, ib) / area
+        return valid, cost
+
+    def leader_ends(self, req: LabelRequest, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(needs a leader, its start on the mark's rim, its end on the box) for each candidate."""
+        m = np.asarray(req.mark, float)
+        end = np.column_stack([np.clip(m[0], boxes[:, 0], boxes[:, 2]), np.clip(m[1], boxes[:, 1], boxes[:, 3])])
+        v = end - m
+        dist = np.hypot(v[:, 0], v[:, 1])
+        need = (dist > req.mark_r + self.gap + 0.45 * self.cap) & (not req.optional)
+        need = (need | req.tick) & (req.region is None)
+        rim = req.mark_r if req.rim is None else req.rim
+        start = m + v / np.maximum(dist, 1e-9)[:, None] * rim
+        return need, start, end
+
+
+def place_labels(requests: list[LabelRequest], shape, cap: int, mark_boxes=(), fixed_boxes=(), edge=None,
+                 cover=None, strokes=None) -> list[tuple[np.ndarray | None, bool]]:
+    """Place every request; returns, in request order, (box or None when an optional label found no room, leader).
+
+    ``mark_boxes`` are the marks no label may cover, ``fixed_boxes`` labels
+    already on the image, ``edge`` a raster no label may cover (the target's
+    outline), ``cover`` a raster labels should rather not cover (the target),
+    ``strokes`` the lines drawn (covering them costs a little).
+    """
+    marks = np.asarray(list(mark_boxes), float).reshape(-1, 4)
+    P = _Placement(shape, cap, marks, np.asarray(list(fixed_boxes), float).reshape(-1, 4), edge, cover, strokes)
+    cands, valid, cost = [], [], []
+    for req in requests:
+        b, dirs = P.candidates(req)
+        v, c = P.static(req, b, dirs)
+        if not v.any() and not req.optional and req.region is None:
+            b, dirs = P.candidates(req, far=True)
+            v, c = P.static(req, b, dirs)
+        cands.append(b)
+        valid.append(v)
+        cost.append(c)
+    n = len(requests)
+    # the best spot each label would take alone: the others avoid it while it is still unplaced
+    home = np.array([cands[i][np.argmin(np.where(valid[i], cost[i], np.inf))] if valid[i].any()
+                     else [0, 0, 0, 0] for i in range(n)], float).reshape(-1, 4)
+    near = [int((valid[i] & (cost[i] < cost[i][valid[i]].min() + cap if valid[i].any() else False)).sum())
+            for i in range(n)]
+    order = sorted(range(n), key=lambda i: (requests[i].optional, requests[i].priority, near[i], i))
+    boxes: list[np.ndarray | None] = [None] * n
+    leaders: list[tuple[np.ndarray, np.ndarray] | None] = [None] * n
+
+    def choose(i: int, unplaced: set[int]):
+        req = requests[i]
+        idx = np.nonzero(valid[i])[0]
+        others = [j for j in range(n) if j != i and boxes[j] is not None]
+        placed = np.array([boxes[j] for j in others], float).reshape(-1, 4)
+        if len(placed) and len(idx):
+            idx = idx[~_overlaps(cands[i][idx], placed, P.pad).any(axis=1)]
+        if not len(idx):
+            return None, None
+        b, c = cands[i][idx], cost[i][idx].copy()
+        need, s, e = P.leader_ends(req, b)
+        if need.any():
+            obstacles = np.vstack([placed, P.fixed, np.delete(P.marks, _own_marks(req, P.marks), axis=0)])
+            c[need] += 2.0 * cap * _segments_hit(s[need], e[need], obstacles).sum(axis=1)
+        ls = [leaders[j] for j in others if leaders[j] is not None]
+        if ls:
+            crossed = _segments_hit(np.array([x[0] for x in ls]), np.array([x[1] for x in ls]), b).sum(axis=0)
+            c += 2.0 * cap * crossed  # an earlier leader through the candidate
+        ahead = [j for j in unplaced if j != i and valid[j].any()]
+        if ahead:
+            c += 0.8 * cap * _overlaps(b, home[ahead], P.pad).sum(axis=1)
+        k = int(np.argmin(c))
+        return b[k], ((s[k], e[k]) if need[k] else None)
+
+    unplaced = set(range(n))
+    for i in order:
+        unplaced.discard(i)
+        box, leader = choose(i, unplaced)
+        if box is None and not requests[i].optional and requests[i].region is None:
+            cands[i], dirs = P.candidates(requests[i], far=True)  # crowded out: farther, with a leader
+            valid[i], cost[i] = P.static(requests[i], cands[i], dirs)
+            box, leader = choose(i, unplaced)
+        if box is None and not requests[i].optional:
+            box, leader = _least_bad(P, requests[i], cands[i], valid[i], cost[i], boxes)
+        boxes[i], leaders[i] = box, leader
+    for i in order:  # one repair pass: each label that needed a leader again, all the others fixed
+        if boxes[i] is None or leaders[i] is None:
+            continue
+        old_box, old_leader = boxes[i], leaders[i]
+        boxes[i], leaders[i] = None, None
+        box, leader = choose(i, set())
+        boxes[i], leaders[i] = (box, leader) if box is not None else (old_box, old_leader)
+    return [(boxes[i], leaders[i] is not None) for i in range(n)]
+
+
+def _own_marks(req: LabelRequest, marks: np.ndarray) -> list[int]:
+    """Indices of the marks that belong to ``req`` (its own dot or head, which its leader starts from)."""
+    if len(marks) == 0:
+        return []
+    mx, my = req.mark
+    inside = (marks[:, 0] <= mx + 0.5) & (marks[:, 2] >= mx - 0.5) & (marks[:, 1] <= my + 0.5) & (marks[:, 3] >= my - 0.5)
+    return list(np.nonzero(inside)[0])
+
+
+def _least_bad(P: _Placement, req: LabelRequest, b: np.ndarray, v: np.ndarray, c: np.ndarray, boxes):
+    """A required label with no free place: the candidate with the fewest overlaps (reported by the checks)."""
+    placed = np.array([x for x in boxes if x is not None], float).reshape(-1, 4)
+    inside = (b[:, 0] >= 0) & (b[:, 1] >= 0) & (b[:, 2] <= P.w) & (b[:, 3] <= P.h)
+    clash = _overlaps(b, placed, 0.0).sum(axis=1) * 1000.0 + (~v) * 100.0 + np.where(np.isfinite(c), c, 1e6)
+    clash = np.where(inside, clash, np.inf)
+    k = int(np.argmin(clash)) if np.isfinite(clash).any() else 0
+    return b[k], None
+
+
+# ------------------------------------------------------------------ the canvas
+class Canvas:
+    """An image being annotated: marks are drawn at once, labels collected and placed together in :meth:`finish`.
+
+    ``mask`` is the target object's; its outline is drawn (``draw_outline``)
+    and no label may cross it. Labels already recorded for ``rgb`` (it is
+    another overlay's output) stay in the list and keep their room.
+    """
+
+    def __init__(self, rgb: np.ndarray, mask: np.ndarray | None = None, draw_outline: bool = True,
+                 outline_colour=OUTLINE_COLOUR):
+        self.prior = labels_of(rgb) or []
+        self.out = np.array(rgb, dtype=np.uint8, copy=True, order="C")
+        self.h, self.w = self.out.shape[:2]
+        self.unit = self.h / REFERENCE_HEIGHT
+        self.cap = cap_px(self.h)
+        self.strokes = np.zeros((self.h, self.w), np.uint8)
+        self.mark_boxes: list[tuple[float, float, float, float]] = []
+        self.requests: list[LabelRequest] = []
+        self.leader_px = max(1, round(self.unit))
+        self.mask = None if mask is None else np.asarray(mask, bool)
+        self.edge = None
+        if self.mask is not None and self.mask.any():
+            found, _ = cv2.findContours(self.mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            if draw_outline:
+                cv2.drawContours(self.out, found, -1, outline_colour, max(1, round(self.unit)), cv2.LINE_AA)
+            self.edge = np.zeros((self.h, self.w), np.uint8)
+            cv2.drawContours(self.edge, found, -1, 1, max(3, round(3 * self.unit)))
+
+    def px(self, v: float) -> float:
+        """``v`` pixels of a 480-row image, on this one."""
+        return v * self.unit
+
+    # -- marks and strokes
+    def _stroke_raster(self, a, b, width: int) -> None:
+        cv2.line(self.strokes, subpixel(a), subpixel(b), 1, width, cv2.LINE_8, shift=4)
+
+    def line(self, a, b, colour, width: int | None = None, casing: bool = True) -> None:
+        """A straight stroke from ``a`` to ``b`` (with a dark casing so it reads on a light table)."""
+        width = width or max(1, round(2 * self.unit))
+        if casing:
+            cv2.line(self.out, subpixel(a), subpixel(b), CASING, width + 2, cv2.LINE_AA, shift=4)
+        cv2.line(self.out, subpixel(a), subpixel(b), colour, width, cv2.LINE_AA, shift=4)
+        self._stroke_raster(a, b, width + 2)
+
+    def add_mark(self, box) -> None:
+        """A region no label may cover (x0, y0, x1, y1)."""
+        self.mark_boxes.append(tuple(float(v) for v in box))
+
+    def ring(self, p, r: float, colour, width: float | None = None) -> tuple:
+        """A hollow ring (push starts, PIVOT tails); returns its mark box."""
+        width = width or max(2, round(2.5 * self.unit))
+        c = subpixel(p)
+        cv2.circle(self.out, c, int(round(r * 16)), CASING, int(width) + 2, cv2.LINE_AA, shift=4)
+        cv2.circle(self.out, c, int(round(r * 16)), colour, int(width), cv2.LINE_AA, shift=4)
+        e = r + width / 2 + 1
+        box = (p[0] - e, p[1] - e, p[0] + e, p[1] + e)
+        self.add_mark(box)
+        return box
+
+    def dot(self, p, r: float, colour) -> tuple:
+        """A filled dot in a white ring and a dark ring (grasp keypoints, PIVOT points); returns its mark box."""
+        c = subpixel(p)
+        ring = max(1.0, 1.5 * self.unit)
+        cv2.circle(self.out, c, int(round((r + 2 * ring) * 16)), CASING, -1, cv2.LINE_AA, shift=4)
+        cv2.circle(self.out, c, int(round((r + ring) * 16)), (255, 255, 255), -1, cv2.LINE_AA, shift=4)
+        cv2.circle(self.out, c, int(round(r * 16)), colour, -1, cv2.LINE_AA, shift=4)
+        e = r + 2 * ring + 1
+        box = (p[0] - e, p[1] - e, p[0] + e, p[1] + e)
+        self.add_mark(box)
+        return box
+
+    def small_dot(self, p, r: float, colour) -> tuple:
+        """A small vertex dot with a dark edge (grid and cube vertices)."""
+        c = subpixel(p)
+        cv2.circle(self.out, c, int(round((r + 1) * 16)), CASING, -1, cv2.LINE_AA, shift=4)
+        cv2.circle(self.out, c, int(round(r * 16)), colour, -1, cv2.LINE_AA, shift=4)
+        e = r + 1.5
+        box = (p[0] - e, p[1] - e, p[0] + e, p[1] + e)
+        self.add_mark(box)
+        return box
+
+    def arrow(self, a, b, colour, head_colour=None, width: int | None = None, head: float | None = None) -> tuple:
+        """A shaft from ``a`` to the base of a filled head whose tip is ``b``; returns the head's mark box."""
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        width = width or max(1, round(2 * self.unit))
+        head = head or self.px(13.0)
+        v = b - a
+        n = float(np.hypot(*v))
+        if n < 1e-6:
+            return self.ring(b, self.px(4), head_colour or colour)
+        u = v / n
+        head = min(head, 0.6 * n)
+        base = b - u * head
+        self.line(a, base + u * 1.0, colour, width)
+        perp = np.array([-u[1], u[0]])
+        tri = np.array([b, base + perp * head * 0.5, base - perp * head * 0.5])
+        pts = np.round(tri * 16).astype(np.int32).reshape(-1, 1, 2)
+        cv2.fillConvexPoly(self.out, pts, head_colour or colour, cv2.LINE_AA, shift=4)
+        cv2.polylines(self.out, [pts], True, CASING, 1, cv2.LINE_AA, shift=4)
+        x0, y0 = tri.min(axis=0) - 1.5
+        x1, y1 = tri.max(axis=0) + 1.5
+        box = (x0, y0, x1, y1)
+        self.add_mark(box)
+        return box
+
+    # -- labels
+    def label(self, text: str, mark, plate_style="pivot", kind: str = "", mark_r: float | None = None,
+              mark_box=None, prefer=None, prefer_weight: float = 1.0, region=None, optional: bool = False,
+              max_dist: float | None = None, priority: int = 0, tick: bool = False,
+              rim: float | None = None, max_turn_deg: float = 180.0) -> LabelRequest:
+        """Ask for a label ``text`` attached to ``mark`` (placed in :meth:`finish`)."""
+        st = style(plate_style)
+        patch = plate(text, st, self.cap)
+        req = LabelRequest(text, (float(mark[0]), float(mark[1])), st, kind,
+                           self.px(3.0) if mark_r is None else float(mark_r),
+                           None if mark_box is None else tuple(float(v) for v in mark_box),
+                           None if prefer is None else (float(prefer[0]), float(prefer[1])), prefer_weight,
+                           None if region is None else tuple(float(v) for v in region), optional, max_dist,
+                           priority, (patch.shape[1], patch.shape[0]), tick, rim, max_turn_deg)
+        self.requests.append(req)
+        return req
+
+    def finish(self) -> np.ndarray:
+        """Place and draw every label (leaders first, plates on top); the image, with its labels recorded."""
+        fixed = [lb.box_px for lb in self.prior]
+        cover = None if self.mask is None else self.mask.astype(np.uint8)
+        placed = place_labels(self.requests, self.out.shape, self.cap, self.mark_boxes, fixed, self.edge, cover,
+                              self.strokes)
+        labels = list(self.prior)
+        drawn = []
+        for req, (box, leader) in zip(self.requests, placed):
+            if box is None:
+                continue
+            x0, y0, x1, y1 = (int(v) for v in box)
+            if leader:
+                m = np.asarray(req.mark, float)
+                end = np.array([min(max(m[0], x0), x1 - 1), min(max(m[1], y0), y1 - 1)], float)
+                v = end - m
+                start = m + v / max(float(np.hypot(*v)), 1e-9) * (req.mark_r if req.rim is None else req.rim)
+                cv2.line(self.out, subpixel(start), subpixel(end), CASING, self.leader_px + 2, cv2.LINE_AA, shift=4)
+                cv2.line(self.out, subpixel(start), subpixel(end), req.plate_style.border if
+                         sum(req.plate_style.border) > 150 else (255, 255, 255), self.leader_px, cv2.LINE_AA, shift=4)
+            drawn.append((req, (x0, y0, x1, y1), leader))
+        for req, (x0, y0, _, _), _ in drawn:
+            paste(self.out, plate(req.text, req.plate_style, self.cap), x0, y0)
+        for req, box, leader in drawn:
+            labels.append(Label(req.text, req.mark, box, req.kind, req.mark_box, bool(leader)))
+        return _record(self.out, labels)
+
+
+# ------------------------------------------------------------------ the sequential placer (kept for callers)
 class LabelPlacer:
-    """Greedy, overlap-free placement of short labels near their anchors."""
+    """One label at a time: the first free candidate around its anchor (the older, simpler API).
+
+    Overlays use :class:`Canvas`, which places all of an image's labels
+    together; this stays for code that places labels one by one.
+    """
 
     def __init__(self, shape, avoid: np.ndarray | None = None, max_cover: float = 0.15):
         self.h, self.w = shape[:2]
@@ -58,119 +690,143 @@ class LabelPlacer:
         """Top-left corner for a label of ``size`` (w, h) near ``anchor``."""
         w, h = size
         ax, ay = float(anchor[0]), float(anchor[1])
-        candidates = []
-        for r in (gap, gap + 10, gap + 22, gap + 36):
-            for ang in np.radians([315, 45, 225, 135, 0, 180, 270, 90]):
-                cx, cy = ax + (r + w / 2) * np.cos(ang), ay - (r + h / 2) * np.sin(ang)
-                candidates.append((cx - w / 2, cy - h / 2))
-        for x, y in candidates:
-            box = (x, y, x + w, y + h)
-            if self._free(box):
-                self.boxes.append(box)
-                return x, y
+        for r in (gap, gap + 10, gap + 22, gap + 36, gap + 56, gap + 84, gap + 120):
+            for ang in np.radians(np.arange(0, 360, 22.5)):
+                cx = ax + (r + w / 2 * abs(np.cos(ang)) + h / 2 * abs(np.sin(ang))) * np.cos(ang)
+                cy = ay - (r + w / 2 * abs(np.cos(ang)) + h / 2 * abs(np.sin(ang))) * np.sin(ang)
+                box = (round(cx - w / 2), round(cy - h / 2), round(cx - w / 2) + w, round(cy - h / 2) + h)
+                if self._free(box):
+                    self.boxes.append(box)
+                    return box[0], box[1]
         x = min(max(ax + gap, 0), self.w - w)
         y = min(max(ay - h - gap, 0), self.h - h)
         self.boxes.append((x, y, x + w, y + h))
         return x, y
 
 
-@functools.lru_cache(maxsize=2048)
-def _sprite(text: str, colour: tuple, size: int) -> Image.Image:
-    """``text`` drawn once, white-on-dark-outline style, as an RGBA patch (labels repeat every step)."""
-    font = _font(size)
-    probe = ImageDraw.Draw(Image.new("RGBA", (1, 1)))
-    x0, y0, x1, y1 = probe.textbbox((0, 0), text, font=font, stroke_width=2)
-    patch = Image.new("RGBA", (x1 - x0, y1 - y0), (0, 0, 0, 0))
-    ImageDraw.Draw(patch).text((-x0, -y0), text, font=font, fill=tuple(colour), stroke_width=2,
-                               stroke_fill=(0, 0, 0))
-    return patch
-
-
 def draw_label(img: Image.Image, placer: LabelPlacer, anchor, text: str, colour, size: int = 15) -> None:
-    """Draw ``text`` on ``img`` near ``anchor``, where ``placer`` finds room (shared by every method's marks)."""
-    patch = _sprite(text, tuple(colour), size)
-    x, y = placer.place(anchor, patch.size)
-    img.paste(patch, (int(round(x)), int(round(y))), patch)
+    """Draw ``text`` on a plate (border ``colour``) near ``anchor``, where ``placer`` finds room."""
+    cap = max(MIN_CAP_PX, int(round(size * 0.73)))
+    patch = plate(text, PlateStyle((255, 255, 255), (0, 0, 0), tuple(colour)), cap)
+    x, y = placer.place(anchor, (patch.shape[1], patch.shape[0]))
+    img.paste(Image.fromarray(patch), (int(round(x)), int(round(y))), Image.fromarray(patch))
 
 
-def subpixel(p) -> tuple[int, int]:
-    """A float pixel as cv2's fixed-point point (use with ``shift=4``)."""
-    return int(round(p[0] * 16)), int(round(p[1] * 16))  # 4 fractional bits for cv2's shift
+# ------------------------------------------------------------------ the overlays
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, float)
+    n = float(np.hypot(*v))
+    return v / n if n > 1e-9 else np.zeros(2)
 
 
-def outline(rgb: np.ndarray, mask: np.ndarray, colour=OUTLINE_COLOUR) -> np.ndarray:
-    """``rgb`` with the target mask's outline drawn."""
-    out = np.ascontiguousarray(rgb.copy())
-    found, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    cv2.drawContours(out, found, -1, colour, 1, cv2.LINE_AA)
-    return out
+def pushlines_onto(cv: Canvas, lines: list[PushLine]) -> None:
+    """Push lines on ``cv``: yellow shafts, a hollow red ring at each start P, a cyan arrow head at each end D."""
+    r = cv.px(6.0)
+    heads = {}
+    for ln in lines:
+        u = _unit(np.subtract(ln.end, ln.start))
+        heads[ln.index] = cv.arrow(np.asarray(ln.start, float) + u * r, ln.end, LINE_COLOUR, D_COLOUR)
+    rings = {ln.index: cv.ring(ln.start, r, P_COLOUR) for ln in lines}
+    for ln in lines:
+        u = _unit(np.subtract(ln.end, ln.start))
+        cv.label(f"P{ln.index}", ln.start, "push_start", "push_start", mark_r=r + cv.px(2.0),
+                 mark_box=rings[ln.index], prefer=-u)
+        cv.label(f"D{ln.index}", ln.end, "push_end", "push_end", mark_r=cv.px(4.0), mark_box=heads[ln.index],
+                 prefer=u)
+
+
+def keypoints_onto(cv: Canvas, keypoints: list[Keypoint], mask: np.ndarray | None = None,
+                   priority: int = 0) -> None:
+    """Grasp keypoints on ``cv``: filled magenta dots in white rings, labelled P1..P5 on yellow plates."""
+    r = cv.px(5.0)
+    if mask is not None and np.any(mask):
+        ys, xs = np.nonzero(mask)
+        centre = np.array([xs.mean(), ys.mean()])
+    elif keypoints:
+        centre = np.mean([kp.xy for kp in keypoints], axis=0)
+    else:
+        centre = np.zeros(2)
+    boxes = [cv.dot(kp.xy, r, KEY_COLOUR) for kp in keypoints]
+    for kp, box in zip(keypoints, boxes):
+        out = np.asarray(kp.xy, float) - centre
+        prefer = None if kp.kind == "centroid" or np.hypot(*out) < 1.0 else out
+        cv.label(f"P{kp.index}", kp.xy, "keypoint", "keypoint", mark_r=(box[2] - box[0]) / 2, mark_box=box,
+                 prefer=prefer, priority=priority)
 
 
 def draw_pushlines(rgb: np.ndarray, lines: list[PushLine], mask: np.ndarray | None = None) -> np.ndarray:
     """Each line as an arrow P->D with its P and D labelled (the paper's Fig. 3)."""
-    out = outline(rgb, mask) if mask is not None else np.ascontiguousarray(rgb.copy())
-    for ln in lines:
-        cv2.arrowedLine(out, subpixel(ln.start), subpixel(ln.end), LINE_COLOUR, 2, cv2.LINE_AA, shift=4, tipLength=0.08)
-        cv2.circle(out, subpixel(ln.start), 4 * 16, P_COLOUR, -1, cv2.LINE_AA, shift=4)
-        cv2.circle(out, subpixel(ln.end), 4 * 16, D_COLOUR, -1, cv2.LINE_AA, shift=4)
-    img = Image.fromarray(out)
-    placer = LabelPlacer(out.shape, mask)
-    for ln in lines:
-        draw_label(img, placer, ln.start, f"P{ln.index}", P_COLOUR)
-        draw_label(img, placer, ln.end, f"D{ln.index}", D_COLOUR)
-    return np.asarray(img)
+    cv = Canvas(rgb, mask)
+    pushlines_onto(cv, lines)
+    return cv.finish()
 
 
 def draw_keypoints(rgb: np.ndarray, keypoints: list[Keypoint], mask: np.ndarray | None = None) -> np.ndarray:
     """Each keypoint as a ringed dot labelled P1..P5."""
-    out = outline(rgb, mask) if mask is not None else np.ascontiguousarray(rgb.copy())
-    for kp in keypoints:
-        cv2.circle(out, subpixel(kp.xy), 6 * 16, (0, 0, 0), 2, cv2.LINE_AA, shift=4)
-        cv2.circle(out, subpixel(kp.xy), 4 * 16, KEY_COLOUR, -1, cv2.LINE_AA, shift=4)
-    img = Image.fromarray(out)
-    placer = LabelPlacer(out.shape, mask)
-    for kp in keypoints:
-        draw_label(img, placer, kp.xy, f"P{kp.index}", KEY_COLOUR)
-    return np.asarray(img)
+    cv = Canvas(rgb, mask)
+    keypoints_onto(cv, keypoints, mask)
+    return cv.finish()
+
+
+def grid_label(gx: float, gy: float) -> str:
+    """The drawn label of a grid vertex: the paper's ``[x; y]`` made compact enough to sit beside a vertex of a
+    5x5 grid at 640x480 (no space, no trailing ``.0``: ``[3;1]``, ``[3.5;1]``, ``[1.7;3.3]``)."""
+    def num(v: float) -> str:
+        return f"{v:.1f}".rstrip("0").rstrip(".") if abs(v - round(v)) > 0.05 else f"{round(v):d}"
+
+    return f"[{num(gx)};{num(gy)}]"
+
+
+_VERTEX_SIDE = (1.0, -1.0)  # grid labels rather up-right of their vertex, the same corner for all
 
 
 def draw_grid(rgb: np.ndarray, grid: TableGrid, step: float = 1.0, labels: bool = True,
-              avoid: np.ndarray | None = None, label_size: int = 11) -> np.ndarray:
-    """The table grid projected from the marker's pose, each vertex labelled ``[x; y]``."""
-    out = np.ascontiguousarray(rgb.copy())
+              avoid: np.ndarray | None = None, label_size: int | None = None) -> np.ndarray:
+    """The table grid projected from the marker's pose, each vertex dotted and labelled ``[x; y]``.
+
+    ``label_size`` is ignored (labels follow :func:`cap_px`); a vertex label
+    with no free place beside its vertex is left out. ``avoid`` is the target's
+    mask: no label crosses its edge, and labels on it cost more.
+    """
+    cv = Canvas(rgb, avoid, draw_outline=False)
     n = grid.spec.cells
     vals = np.round(np.arange(0.0, n + 1e-9, step), 6)
     for v in vals:
         for a, b in (((v, 0.0), (v, n)), ((0.0, v), (n, v))):
             pa, pb = grid.to_pixel(*a), grid.to_pixel(*b)
             if np.all(np.isfinite([*pa, *pb])):
-                cv2.line(out, subpixel(pa), subpixel(pb), GRID_COLOUR, 1, cv2.LINE_AA, shift=4)
+                cv2.line(cv.out, subpixel(pa), subpixel(pb), GRID_COLOUR, max(1, round(cv.unit)), cv2.LINE_AA, shift=4)
+                cv._stroke_raster(pa, pb, 1)
     if not labels:
-        return out
-    img = Image.fromarray(out)
-    placer = LabelPlacer(out.shape, avoid)
+        return _record(cv.out, cv.prior)
+    r = cv.px(2.5)
     for gx, gy in grid.vertices(step):
         p = grid.to_pixel(gx, gy)
-        if np.all(np.isfinite(p)) and 0 <= p[0] < out.shape[1] and 0 <= p[1] < out.shape[0]:
-            draw_label(img, placer, p, TableGrid.label(gx, gy), GRID_COLOUR, size=label_size)
-    return np.asarray(img)
+        if np.all(np.isfinite(p)) and 0 <= p[0] < cv.w and 0 <= p[1] < cv.h:
+            box = cv.small_dot(p, r, GRID_COLOUR)
+            cv.label(grid_label(gx, gy), p, "grid", "grid", mark_r=r + cv.px(4), mark_box=box, prefer=_VERTEX_SIDE,
+                     prefer_weight=1.5, optional=True, max_dist=1.0 * cv.cap, tick=True, rim=r + 1, max_turn_deg=45)
+    return cv.finish()
 
 
 def draw_cube(rgb: np.ndarray, cube: ObserveCube, avoid: np.ndarray | None = None) -> np.ndarray:
     """The observe cube: a 3x3 grid in each of its three colour-coded layers, layer 0's vertices labelled."""
-    out = np.ascontiguousarray(rgb.copy())
+    cv = Canvas(rgb, avoid, draw_outline=False)
     n = cube.grid.spec.cells
     vals = np.linspace(0.0, n, cube.divisions + 1)
+    width = max(1, round(2 * cv.unit))
     for z, colour in zip(cube.LAYERS_M, cube.LAYER_COLOURS):
         for v in vals:
             for a, b in (((v, 0.0), (v, n)), ((0.0, v), (n, v))):
                 pa, pb = cube.grid.to_pixel(*a, z), cube.grid.to_pixel(*b, z)
                 if np.all(np.isfinite([*pa, *pb])):
-                    cv2.line(out, subpixel(pa), subpixel(pb), colour, 2, cv2.LINE_AA, shift=4)
-    img = Image.fromarray(out)
-    placer = LabelPlacer(out.shape, avoid)
+                    cv2.line(cv.out, subpixel(pa), subpixel(pb), colour, width, cv2.LINE_AA, shift=4)
+                    cv._stroke_raster(pa, pb, width)
+    r = cv.px(3.0)
     for gx, gy in cube.vertices():
         p = cube.grid.to_pixel(gx, gy)
-        if np.all(np.isfinite(p)) and 0 <= p[0] < out.shape[1] and 0 <= p[1] < out.shape[0]:
-            draw_label(img, placer, p, TableGrid.label(gx, gy), GRID_COLOUR, size=12)
-    return np.asarray(img)
+        if np.all(np.isfinite(p)) and 0 <= p[0] < cv.w and 0 <= p[1] < cv.h:
+            box = cv.small_dot(p, r, cube.LAYER_COLOURS[0])
+            cv.label(grid_label(gx, gy), p, "cube", "cube", mark_r=r + cv.px(4), mark_box=box, prefer=_VERTEX_SIDE,
+                     prefer_weight=1.5, optional=True, max_dist=1.5 * cv.cap, tick=True, rim=r + 1, max_turn_deg=45)
+    return cv.finish()

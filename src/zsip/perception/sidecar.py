@@ -1,4 +1,11 @@
-"""Reading an image for ``zsip annotate``: its mask, camera and depth, from files beside it or given ones.
+"""Files beside an image: reading an image's mask, camera and depth for ``zsip annotate``, and writing an
+overlay's label list beside its PNG.
+
+Every overlay PNG gets ``NAME.labels.json`` beside ``NAME.png``
+(:func:`write_labels_for`): the list of labels it drew,
+``[{"text", "mark_px": [x, y], "box_px": [x0, y0, x1, y1], "kind", "mark_box_px", "leader"}]``
+(:mod:`zsip.perception.overlay`), so a reader or a check can find each label
+and the mark it belongs to.
 
 A folder written by ``zsip render`` holds, beside ``cam1_rgb.png``, the
 camera (``scene.json``), depth (``cam1_depth.npy``) and segmentation
@@ -18,7 +25,37 @@ import numpy as np
 from PIL import Image
 
 from zsip.errors import ZsipError
+from zsip.perception.overlay import labels_json, labels_of
 from zsip.types import CameraInfo, Frame
+
+
+def labels_path(png: Path) -> Path:
+    """Where the label list of ``png`` lies: ``NAME.labels.json`` beside ``NAME.png``."""
+    png = Path(png)
+    return png.with_name(f"{png.stem}.labels.json")
+
+
+def write_labels_for(png: Path, image) -> Path | None:
+    """Write beside ``png`` the labels drawn on ``image`` (an overlay's result); None for an image with no overlay."""
+    labels = labels_of(image)
+    if labels is None:
+        return None
+    path = labels_path(png)
+    path.write_text(json.dumps(labels_json(labels), indent=1))
+    return path
+
+
+def read_labels(png: Path) -> list[dict]:
+    """The label list written beside ``png`` (``[]`` when there is none)."""
+    path = labels_path(png)
+    return json.loads(path.read_text()) if path.is_file() else []
+
+
+def save_overlay(png: Path, image) -> list[Path]:
+    """Save ``image`` as ``png`` and, when it is an overlay, its label list beside it; the paths written."""
+    Image.fromarray(np.asarray(image)).save(png)
+    side = write_labels_for(png, image)
+    return [Path(png)] + ([side] if side else [])
 
 
 @dataclass

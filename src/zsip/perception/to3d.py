@@ -4,14 +4,36 @@ Shared by every method (ZS-IP, MOKA-style, PIVOT-style), so that they differ
 in what they ask, never in how a pixel becomes a robot target:
 
 * :func:`push_to_3d` — a push runs on the horizontal plane 1.2 cm below the
-  target's top (read from depth), kept between 1.5 and 3.5 cm above the table
-  (the fingertips end 9 mm below the TCP: low enough to catch the object,
-  high enough to clear what it lies on).
-* :func:`grasp_to_3d` — a boundary keypoint is moved 1.5 cm into the object
-  (a grasp on the very edge closes one finger on air); the point comes from
-  the mask's own depth, the TCP goes to half the object's height (at most
-  2 cm below its top), and the closing axis runs across the narrower side of
-  the mask's minimum-area rectangle.
+  target's top where the pusher meets it (read from depth), kept between 1.5
+  and 3.5 cm above the table (the fingertips end 9 mm below the TCP: low
+  enough to catch the object, high enough to clear what it lies on).
+* :func:`plan_grasp` / :func:`grasp_to_3d` — a top-down grasp that the open
+  fingers can really close on, measured only from what an RGB-D camera gives
+  (the target's mask and the depth image as base-frame points; never the
+  simulator's state or its segmentation of other objects):
+
+  - a boundary keypoint is first moved 1.5 cm into the object (a grasp on the
+    very edge closes one finger on air);
+  - the closing axis is chosen among 12 (every 15 degrees, the one across the
+    narrower side of the mask's minimum-area rectangle first); for each, the
+    object's extent across the fingers (within the fingers' 2.1 cm width) must
+    fit the 8 cm opening with 6 mm to spare on each side, the TCP is centred
+    on that chord, the object's sides where the fingers meet them must face
+    the fingers (within 25 degrees: a round tin's off-centre chord slips), and
+    the open fingers' footprints (2.7 cm deep, 2.1 cm wide, 3 mm margin) must
+    come down on nothing higher than the fingertips — neither a neighbour nor
+    the target itself (that is "too wide"). The table, and anything lower than
+    3 mm on it (a sheet, the marker), may be touched;
+  - the TCP goes 1.2 cm below the object's top there (the 1.7 cm finger pads
+    then grip its side just under the top edge), and no lower than 9.5 mm
+    above the table (the fingertips 0.5 mm above it: a 1 cm brick or a 2.5 cm
+    eraser is gripped from its foot);
+  - when no axis works at the keypoint, the nearest point of the object where
+    one does is taken (5 mm steps); when there is none, the plan says why
+    (:attr:`GraspPlan.reason`) and :func:`keypoint_grasps` leaves the keypoint
+    out — an object with no graspable point is not offered at all
+    (:class:`UngraspableError`).
+
 * :func:`surface_point` — a place or camera point: the surface seen at a
   pixel (the table, or a low box's floor; a reading off a tall object is not
   a place to put things, so it falls back to the table).
@@ -19,14 +41,40 @@ in what they ask, never in how a pixel becomes a robot target:
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
+
 import cv2
 import numpy as np
 
+from zsip.errors import ZsipError
 from zsip.perception.geometry import deproject, mask_depth, metres_to_pixels, point_on_object, point_on_plane
 from zsip.perception.pushlines import mask_frame
 from zsip.types import Frame, Push
 
 PLACE_MAX_HEIGHT_M = 0.15  # a surface seen higher than this is an object's top, not a place
+
+# the Panda hand (Menagerie's geometry, TCP between the fingertip pads)
+MAX_OPENING_M = 0.08  # between the open fingers' inner faces
+FINGER_DEPTH_M = 0.027  # each finger's thickness across the closing axis
+FINGER_HALF_WIDTH_M = 0.0105  # each finger's half-width along the other horizontal axis
+FINGERTIP_BELOW_TCP_M = 0.009
+PALM_BELOW_TCP_M = -0.037  # the hand's underside is 3.7 cm above the TCP
+PALM_HALF_M = (0.032, 0.104)  # its half-extent (along, across)
+# grasp rules (module docstring)
+GRASP_BELOW_TOP_M = 0.012
+MIN_GRASP_TCP_M = 0.0095  # the robot's own floor for grasps: SafetyLimits.min_grasp_tcp_height
+WIDTH_MARGIN_M = 0.006
+FOOTPRINT_MARGIN_M = 0.003
+TABLE_LEVEL_M = 0.003  # surfaces this low are the table (a sheet, the marker): fingertips may touch them
+ANTIPODAL_MAX_DEG = 25.0
+YAW_STEPS = 12
+SEARCH_STEP_M = 0.005
+SEARCH_MAX = 80  # candidate points tried beyond the keypoint
+NEAR_CAMERA_M = 0.15  # depth nearer than this is the robot's own fingers in view, not the scene
+
+
+class UngraspableError(ZsipError):
+    """No point of the object can be grasped top-down (too wide everywhere, or boxed in by neighbours)."""
 
 
 def object_top(frame: Frame, mask: np.ndarray) -> float:
@@ -66,8 +114,126 @@ def grasp_yaw(frame: Frame, mask: np.ndarray, z: float) -> float:
     return float(np.arctan2(q[1] - p[1], q[0] - p[0]))
 
 
-def grasp_to_3d(xy, kind: str, frame: Frame, mask: np.ndarray, inward_m: float = 0.015):
-    """Grasp TCP point and yaw for a keypoint (``kind`` "boundary" is moved ``inward_m`` into the object)."""
+# ------------------------------------------------------------------ grasp planning
+@dataclass(frozen=True)
+class GraspPlan:
+    """A top-down grasp: TCP ``point`` (base frame), closing-axis ``yaw``, and what it rests on.
+
+    ``ok`` False: nothing on the object can be grasped near the keypoint;
+    ``point``/``yaw`` are then the unchecked grasp at the keypoint and
+    ``reason`` says why. ``pixel`` is where the TCP is seen in the image (the
+    keypoint drawn there); ``moved_m`` how far the grasp moved from the
+    keypoint; ``width_m`` the object's extent across the fingers.
+    """
+
+    ok: bool
+    point: tuple[float, float, float]
+    yaw: float
+    pixel: tuple[float, float]
+    width_m: float = 0.0
+    moved_m: float = 0.0
+    reason: str = ""
+
+
+class _Cloud:
+    """The depth image as base-frame points near a keypoint: the target's and everything else's (the table's too)."""
+
+    def __init__(self, frame: Frame, mask: np.ndarray, centre_xy, radius: float = 0.14, stride: int = 2):
+        from zsip.perception.obstacles import base_points
+
+        pts = base_points(frame)[::stride, ::stride]
+        m = np.asarray(mask, bool)[::stride, ::stride]
+        depth = np.asarray(frame.depth, float)[::stride, ::stride]
+        ok = np.isfinite(pts).all(axis=-1) & (depth > NEAR_CAMERA_M)
+        near = ok & (np.hypot(pts[..., 0] - centre_xy[0], pts[..., 1] - centre_xy[1]) < radius)
+        self.target = pts[near & m]
+        self.other = pts[near & ~m]
+        self.other = self.other[self.other[:, 2] > TABLE_LEVEL_M]  # the table may be touched: only what stands on it
+
+
+def _mask_normals(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Outward normal field (gx, gy) of the mask's edge, from the gradient of a blurred copy."""
+    blur = cv2.GaussianBlur(mask.astype(np.float32), (0, 0), 2.5)
+    return -cv2.Sobel(blur, cv2.CV_32F, 1, 0, ksize=3), -cv2.Sobel(blur, cv2.CV_32F, 0, 1, ksize=3)
+
+
+def _edge_normal_ok(mask, normals, px, direction_px, max_deg: float) -> bool:
+    """Whether, walking from ``px`` along ``direction_px`` to where the mask ends, the edge there faces that way."""
+    h, w = mask.shape
+    d = direction_px / max(np.linalg.norm(direction_px), 1e-9)
+    p = np.asarray(px, float)
+    last = None
+    for _ in range(400):
+        x, y = int(round(p[0])), int(round(p[1]))
+        if not (0 <= x < w and 0 <= y < h):
+            break
+        if mask[y, x]:
+            last = (x, y)
+        elif last is not None:
+            break
+        p = p + d
+    if last is None:
+        return False
+    gx, gy = normals[0][last[1], last[0]], normals[1][last[1], last[0]]
+    n = np.array([gx, gy], float)
+    if np.linalg.norm(n) < 1e-6:
+        return True  # a flat plateau at the edge: no evidence against
+    cos = float(n @ d / np.linalg.norm(n))
+    return cos >= np.cos(np.radians(max_deg))
+
+
+def _rot(points: np.ndarray, origin, yaw: float) -> np.ndarray:
+    """Points' (across, along) coordinates in a grasp frame at ``origin`` whose closing axis is at ``yaw``."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    d = points[:, :2] - np.asarray(origin[:2])
+    return np.column_stack([d @ np.array([c, s]), d @ np.array([-s, c])])
+
+
+def _try(cloud: _Cloud, mask, normals, frame: Frame, c_xy, yaw: float):
+    """The grasp at ``c_xy`` with axis ``yaw`` re-centred on the object's chord, or (None, why)."""
+    t = _rot(cloud.target, c_xy, yaw)
+    band = np.abs(t[:, 1]) <= FINGER_HALF_WIDTH_M
+    if band.sum() < 3:
+        return None, "the point is off the object"
+    lo, hi = float(t[band, 0].min()), float(t[band, 0].max())
+    width = hi - lo
+    if width > MAX_OPENING_M - 2 * WIDTH_MARGIN_M:
+        return None, f"too wide: {100 * width:.1f} cm across the fingers (the gripper opens {100 * MAX_OPENING_M:.0f} cm)"
+    axis = np.array([np.cos(yaw), np.sin(yaw)])
+    centre = np.asarray(c_xy[:2], float) + axis * (lo + hi) / 2
+    t = _rot(cloud.target, centre, yaw)
+    chord = (np.abs(t[:, 1]) <= FINGER_HALF_WIDTH_M) & (np.abs(t[:, 0]) <= width / 2 + 1e-3)
+    top = float(np.percentile(cloud.target[chord, 2], 90)) if chord.any() else float(cloud.target[band, 2].max())
+    z = max(top - GRASP_BELOW_TOP_M, MIN_GRASP_TCP_M)
+    tip = z - FINGERTIP_BELOW_TCP_M
+    limit = max(tip - 0.002, TABLE_LEVEL_M)
+    inner, outer = MAX_OPENING_M / 2 - FOOTPRINT_MARGIN_M, MAX_OPENING_M / 2 + FINGER_DEPTH_M + FOOTPRINT_MARGIN_M
+    half = FINGER_HALF_WIDTH_M + FOOTPRINT_MARGIN_M
+    for pts, what in ((cloud.target, "the target itself"), (cloud.other, "a neighbour")):
+        if not len(pts):
+            continue
+        q = _rot(pts, centre, yaw)
+        finger = (np.abs(q[:, 0]) >= inner) & (np.abs(q[:, 0]) <= outer) & (np.abs(q[:, 1]) <= half)
+        palm = (np.abs(q[:, 0]) <= PALM_HALF_M[1]) & (np.abs(q[:, 1]) <= PALM_HALF_M[0])
+        if (finger & (pts[:, 2] > limit)).any():
+            hit = float(pts[finger & (pts[:, 2] > limit), 2].max())
+            return None, (f"a finger would land on {what} ({100 * hit:.1f} cm high, the fingertips come down to "
+                          f"{100 * tip:.1f} cm)")
+        if (palm & (pts[:, 2] > z - PALM_BELOW_TCP_M - 0.003)).any():
+            return None, f"the hand would hit {what}"
+    # the sides the fingers meet must face them (antipodal), seen in the image
+    px = frame.camera.project(np.array([[*centre, top], [*(centre + 0.01 * axis), top]]))
+    if np.isfinite(px).all():
+        u = px[1] - px[0]
+        if not (_edge_normal_ok(mask, normals, px[0], u, ANTIPODAL_MAX_DEG)
+                and _edge_normal_ok(mask, normals, px[0], -u, ANTIPODAL_MAX_DEG)):
+            return None, "the object's sides there do not face the fingers (it would slip)"
+    return (float(centre[0]), float(centre[1]), float(z), width, px[0] if np.isfinite(px).all() else None), ""
+
+
+def plan_grasp(xy, kind: str, frame: Frame, mask: np.ndarray, inward_m: float = 0.015) -> GraspPlan:
+    """The grasp for a keypoint at pixel ``xy`` (``kind`` "boundary" is moved ``inward_m`` in): see the module docstring."""
+    mask = np.asarray(mask, bool)
     p = np.asarray(xy, float)
     if kind == "boundary":
         c = mask_frame(mask).centroid
@@ -77,9 +243,68 @@ def grasp_to_3d(xy, kind: str, frame: Frame, mask: np.ndarray, inward_m: float =
         p = p + (c - p) * min(1.0, step / max(gap, 1e-6))
     top = object_top(frame, mask)
     surface = point_on_object(p, frame.depth, mask, frame.camera)
-    z = max(top / 2, top - 0.02)
-    grasp = (float(surface[0]), float(surface[1]), float(z))
-    return grasp, grasp_yaw(frame, mask, top)
+    preferred = grasp_yaw(frame, mask, top)
+    fallback = GraspPlan(False, (float(surface[0]), float(surface[1]), float(max(top - GRASP_BELOW_TOP_M,
+                                                                                  MIN_GRASP_TCP_M))),
+                         preferred, (float(p[0]), float(p[1])))
+    cloud = _Cloud(frame, mask, surface)
+    if len(cloud.target) < 3:
+        return replace(fallback, reason="the object has no depth")
+    normals = _mask_normals(mask)
+    yaws = [preferred + k * np.pi / YAW_STEPS for k in range(YAW_STEPS)]
+    yaws.sort(key=lambda y: abs((y - preferred + np.pi / 2) % np.pi - np.pi / 2))
+    # candidate points: the keypoint, then the object's points nearest it, about 5 mm apart
+    cands = [surface[:2]]
+    grid = np.round(cloud.target[:, :2] / SEARCH_STEP_M)
+    _, first = np.unique(grid, axis=0, return_index=True)
+    pool = cloud.target[first, :2]
+    order = np.argsort(np.linalg.norm(pool - surface[:2], axis=1))
+    cands += [pool[i] for i in order[:SEARCH_MAX]]
+    first_reason = None
+    for k, c in enumerate(cands):
+        for yaw in yaws:
+            got, reason = _try(cloud, mask, normals, frame, c, yaw)
+            if got is None:
+                if k == 0 and first_reason is None:
+                    first_reason = reason
+                continue
+            x, y, z, width, pix = got
+            pix = (float(pix[0]), float(pix[1])) if pix is not None else (float(p[0]), float(p[1]))
+            moved = float(np.hypot(x - surface[0], y - surface[1]))
+            return GraspPlan(True, (x, y, z), float((yaw + np.pi / 2) % np.pi - np.pi / 2), pix, width, moved)
+    return replace(fallback, reason=f"{first_reason or 'nothing fits'}, here and at every point of the object "
+                                    "near it")
+
+
+def grasp_to_3d(xy, kind: str, frame: Frame, mask: np.ndarray, inward_m: float = 0.015):
+    """Grasp TCP point and yaw for a keypoint (:func:`plan_grasp`; its unchecked grasp where nothing fits)."""
+    plan = plan_grasp(xy, kind, frame, mask, inward_m)
+    return plan.point, plan.yaw
+
+
+def keypoint_grasps(keypoints, frame: Frame, mask: np.ndarray, inward_m: float = 0.015, min_apart_m: float = 0.012):
+    """The keypoints that can be grasped, each moved to where its grasp is, with its :class:`GraspPlan`.
+
+    A keypoint whose grasp moved onto another's (within ``min_apart_m``) is
+    left out, and the rest renumbered 1..n. Raises :class:`UngraspableError`,
+    saying why, when none can be grasped.
+    """
+    from zsip.perception.keypoints import Keypoint
+
+    out: list[tuple[Keypoint, GraspPlan]] = []
+    reasons = []
+    for kp in keypoints:
+        plan = plan_grasp(kp.xy, kp.kind, frame, mask, inward_m)
+        if not plan.ok:
+            reasons.append(plan.reason)
+            continue
+        if any(np.hypot(plan.point[0] - g.point[0], plan.point[1] - g.point[1]) < min_apart_m for _, g in out):
+            continue
+        moved = Keypoint(len(out) + 1, plan.pixel if plan.moved_m > 0.002 else kp.xy, kp.kind)
+        out.append((moved, plan))
+    if not out:
+        raise UngraspableError(reasons[0] if reasons else "no keypoint")
+    return out
 
 
 def surface_point(frame: Frame, pixel) -> tuple[float, float, float]:

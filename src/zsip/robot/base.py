@@ -24,7 +24,8 @@ class Failure(str, Enum):
     PLANNING_FAILED = "planning_failed"  # no collision-free path found in the time allowed
     COLLISION = "collision"  # a straight-line motion would hit the table or the set-up
     GRASP_FAILED = "grasp_failed"  # the fingers closed on nothing, or the object slipped out
-    EXECUTION_FAILED = "execution_failed"  # the arm did not reach where it was sent
+    BLOCKED = "blocked"  # the arm was stopped by contact: ``MotionResult.touched`` names what it ran into
+    EXECUTION_FAILED = "execution_failed"  # the arm did not reach where it was sent, touching nothing
 
 
 @dataclass
@@ -35,6 +36,12 @@ class MotionResult:
     TL sums these); ``end_point`` is where the primitive's work ended — the
     push's end, the release point, the object at cam2's hold point, the camera
     — which the PE and OSR metrics measure against the task's goal point.
+
+    A failure always has its ``failure`` cause and a ``reason`` in words;
+    ``touched`` names what the robot was in contact with when it failed (an
+    object's name, ``table``, or a fixed part of the set-up), from contact
+    data in simulation — a real-robot adapter reports its force/torque limit
+    reflexes the same way (the contact it stopped on).
     """
 
     ok: bool
@@ -46,6 +53,7 @@ class MotionResult:
     end_point: tuple[float, float, float] | None = None
     cam2: Frame | None = None
     details: dict = field(default_factory=dict)
+    touched: tuple[str, ...] = ()  # the objects the robot was in contact with when it failed (none on success)
 
     def describe(self) -> str:
         """One line for the agent's memory ("push P3 was unreachable: ...")."""
@@ -62,18 +70,22 @@ class SafetyLimits:
     y: tuple[float, float] = (-0.55, 0.55)
     z: tuple[float, float] = (0.0, 0.80)
     min_tcp_height: float = 0.012  # TCP above the table: the fingertips end 9 mm below it
+    #: a grasp (and a put-down) may go lower: the fingertips 0.5 mm above the table, which they may touch
+    #: (a 1 cm brick or a 2.5 cm eraser is gripped from its foot)
+    min_grasp_tcp_height: float = 0.0095
     velocity_scale: float = 0.35
     acceleration_scale: float = 0.3
     clearance: float = 0.004  # free-space paths keep this far from everything but a held object
 
-    def check(self, p) -> str | None:
-        """Why ``p`` is not an allowed TCP target, or None."""
+    def check(self, p, min_height: float | None = None) -> str | None:
+        """Why ``p`` is not an allowed TCP target (``min_height`` instead of :attr:`min_tcp_height`), or None."""
         p = np.asarray(p, float)
+        floor = self.min_tcp_height if min_height is None else min_height
         for axis, value, (lo, hi) in zip("xyz", p, (self.x, self.y, self.z)):
             if not lo <= value <= hi:
                 return f"{axis} = {value:.3f} m is outside the workspace [{lo}, {hi}]"
-        if p[2] < self.min_tcp_height:
-            return f"TCP height {p[2]:.3f} m is below the minimum {self.min_tcp_height} m above the table"
+        if p[2] < floor - 1e-9:
+            return f"TCP height {p[2]:.3f} m is below the minimum {floor} m above the table"
         return None
 
 
@@ -81,7 +93,9 @@ class SafetyLimits:
 class Robot(Protocol):
     """The interface the agent drives; positions are base-frame metres, yaw is the fingers' closing axis."""
 
-    def observe(self, with_cam2: bool = False) -> Observation: ...
+    def observe(self, with_cam2: bool = False, detail: bool = False) -> Observation:
+        """The wrist view now (and cam2's; with ``detail``, also the wrist camera at its native resolution)."""
+        ...
 
     def home(self) -> MotionResult: ...
 

@@ -11,13 +11,23 @@ it. The primitives:
   5 mm, the role Pilz LIN plays in the paper), straight up.
 * ``pick_and_place(grasp, yaw, place)`` — top-down grasp (approach, close,
   check that something is between the fingers, lift and check it came up),
-  planned transfer with the object in hand, straight down, release, retreat.
+  planned transfer with the object in hand, a guarded descent (straight down
+  until the object touches the surface, as a real arm's contact reflex
+  stops it), release, retreat. A grasp may go as low as
+  ``SafetyLimits.min_grasp_tcp_height`` (the fingertips 0.5 mm above the
+  table, which they may touch), so thin objects are gripped from their foot;
+  the put-down needs no knowledge of where the object's bottom is.
 * ``lift_to_camera(grasp, yaw)`` — the same grasp, then the object is carried
   to cam2's hold point with the face that was down turned towards cam2; the
-  image is taken while it is held; the object is then put back where it was.
+  image is taken while it is held; the object is then put back where it was
+  (the same guarded descent).
 
 Every free-space motion is planned with OMPL against MuJoCo collision
 checking; every straight motion is checked against the table and set-up.
+A failure names its cause (``Failure``) and, where the arm was stopped by
+contact, what it ran into (``MotionResult.touched``, from the contact data:
+``BLOCKED``); a camera move also checks that the optical axis passes within
+2 cm of where the pose aims it.
 """
 
 from __future__ import annotations
@@ -38,7 +48,9 @@ APPROACH = 0.08  # height of approach and retreat above a push or grasp point (m
 LINE_STEP = 0.005  # IK waypoint spacing on straight lines (m)
 PUSH_SPEED = 0.05  # m/s
 MOVE_SPEED = 0.10  # m/s for approach and retreat lines
+PLACE_SPEED = 0.04  # m/s for the last, guarded centimetres of a put-down
 LIFT_CHECK = 0.04  # an object counts as lifted once it has risen this far (m)
+AXIS_MISS_M = 0.02  # a camera move fails when its optical axis passes further than this from its aim
 
 
 class MujocoRobot:
@@ -60,11 +72,12 @@ class MujocoRobot:
         self._tcp = self.model.site("panda/tcp").id
         self._cam = self.model.site("panda/cam1_site").id
         self._fingers = {self.model.body("panda/left_finger").id, self.model.body("panda/right_finger").id}
+        self._robot_bodies = {b for b in range(self.model.nbody) if self.model.body(b).name.startswith("panda/")}
+        self._touched: tuple[str, ...] = ()  # what the first failure of the running primitive touched
         self._finger_qadr = world.finger_qadr
         self._path = 0.0
         self._last_tcp = self.data.site_xpos[self._tcp].copy()
         self.held: str | None = None
-        self._grasped_bottom = 0.0
         self.planning_times: list[float] = []
 
     # ----------------------------------------------------------------- state
@@ -80,9 +93,11 @@ class MujocoRobot:
     def tcp_pose(self) -> np.ndarray:
         return pose_matrix(self.data.site_xpos[self._tcp], self.data.site_xmat[self._tcp].reshape(3, 3))
 
-    def observe(self, with_cam2: bool = False) -> Observation:
-        return Observation(self.world.render("cam1"), self.world.render("cam2", depth=False) if with_cam2 else None,
-                           tuple(float(v) for v in self.world.arm_joints))
+    def observe(self, with_cam2: bool = False, detail: bool = False) -> Observation:
+        world = self.world
+        return Observation(world.render("cam1"), world.render("cam2", depth=False) if with_cam2 else None,
+                           tuple(float(v) for v in world.arm_joints),
+                           world.render("cam1", scale=world.config.detail_scale) if detail else None)
 
     # ----------------------------------------------------------------- low level
     def _step(self, n: int = 1) -> None:
@@ -94,11 +109,19 @@ class MujocoRobot:
             if self.on_step is not None:
                 self.on_step(self.world)
 
-    def _follow(self, refs: np.ndarray, settle_s: float = 0.6) -> float:
-        """Track joint references (one per physics step), then let the servos settle; returns the final error."""
-        for q in refs:
+    def _follow(self, refs: np.ndarray, settle_s: float = 0.6, stop: Callable[[], bool] | None = None) -> float:
+        """Track joint references (one per physics step), then let the servos settle; returns the final error.
+
+        ``stop`` (checked every 4 steps) ends the motion early where the arm
+        is (a guarded move); the error is then 0.
+        """
+        for k, q in enumerate(refs):
             self.data.ctrl[:7] = q
             self._step()
+            if stop is not None and k % 4 == 3 and stop():
+                self.data.ctrl[:7] = self.world.arm_joints
+                self._step(int(0.05 / self.model.opt.timestep))
+                return 0.0
         goal = refs[-1]
         for _ in range(int(settle_s / self.model.opt.timestep)):
             err = float(np.abs(self.world.arm_joints - goal).max())
@@ -127,12 +150,13 @@ class MujocoRobot:
         plan = self.planner.plan(self.world.arm_joints, np.asarray(q_goal))
         self.planning_times.append(plan.planning_s)
         if not plan.ok:
+            self._note(self._geom_things(plan.contacts))
             return Failure.PLANNING_FAILED, plan.reason
         refs = time_parameterise(plan.waypoints, self.model.opt.timestep, self.limits.velocity_scale,
                                  self.limits.acceleration_scale)
         err = self._follow(refs)
         if err > 0.02:
-            return Failure.EXECUTION_FAILED, f"the arm stopped {err:.3f} rad from its goal (blocked?)"
+            return self._stopped(f"the arm stopped {err:.3f} rad from its goal")
         return None, ""
 
     def _goto_pose(self, pos, R, site: str = "tcp") -> tuple[Failure | None, str]:
@@ -143,8 +167,11 @@ class MujocoRobot:
                                          f"{res.angle_error_deg:.0f} deg off)")
         return self._goto(res.q)
 
-    def _line(self, p_to, R, speed: float) -> tuple[Failure | None, str]:
-        """Straight TCP motion from where it is to ``p_to`` with orientation ``R``: IK every 5 mm, checked."""
+    def _line(self, p_to, R, speed: float, stop: Callable[[], bool] | None = None) -> tuple[Failure | None, str]:
+        """Straight TCP motion from where it is to ``p_to`` with orientation ``R``: IK every 5 mm, checked.
+
+        ``stop``: a guarded move, ended early when it returns True (see :meth:`_follow`).
+        """
         p_from = self.data.site_xpos[self._tcp].copy()
         dist = float(np.linalg.norm(np.subtract(p_to, p_from)))
         n = max(1, int(np.ceil(dist / LINE_STEP)))
@@ -159,20 +186,94 @@ class MujocoRobot:
             if np.abs(res.q - q).max() > 0.3:
                 return Failure.UNREACHABLE, f"the straight line to {_fmt(p_to)} needs a wrist flip at {_fmt(p)}"
             hits = self.checker.contacts(res.q, static_only=True, clearance=-0.0005)
+            if stop is not None and self.held is not None:  # a guarded put-down is meant to bring it onto a surface
+                hits = [h for h in hits if self.held not in (self._geom_body(h[0]), self._geom_body(h[1]))]
             if hits:
-                return Failure.COLLISION, f"the straight line to {_fmt(p_to)} would hit {hits[0][1] or hits[0][0]}"
+                things = self._geom_things(hits)
+                self._note(things)
+                return Failure.COLLISION, (f"the straight line to {_fmt(p_to)} would hit "
+                                           f"{', '.join(things) or hits[0][1] or hits[0][0]}")
             q = res.q
             joints.append(q)
         seg_steps = max(1, int(round(dist / n / speed / self.model.opt.timestep)))
         refs = [a + (b - a) * k / seg_steps for a, b in zip(joints[:-1], joints[1:]) for k in range(1, seg_steps + 1)]
-        err = self._follow(np.array(refs), settle_s=0.3)
+        err = self._follow(np.array(refs), settle_s=0.3, stop=stop)
         if err > 0.02:
-            return Failure.EXECUTION_FAILED, f"the arm was stopped {err:.3f} rad short on the line to {_fmt(p_to)}"
+            return self._stopped(f"the arm was stopped {err:.3f} rad short on the line to {_fmt(p_to)}")
         return None, ""
 
+    # ----------------------------------------------------------------- contacts, for causes
+    def _thing(self, body: int, geom: int) -> str:
+        """What a body is called in a cause: an object's name, or the fixed geom's (``table``, ``cam2_post``)."""
+        m = self.model
+        root = int(m.body_rootid[body])
+        if root == 0:
+            return m.geom(geom).name or "the set-up"
+        return m.body(root).name
+
+    def _part(self, body: int) -> str:
+        if self.held is not None and body == self.model.body(self.held).id:
+            return f"held {self.held}"
+        return self.model.body(body).name.removeprefix("panda/").replace("_", " ")
+
+    def contacts_now(self) -> list[tuple[str, str]]:
+        """(robot part, thing) for every contact of the robot, or of what it holds, with anything else now."""
+        m, d = self.model, self.data
+        held = m.body(self.held).id if self.held is not None else -1
+        out = []
+        for c in d.contact[: d.ncon]:
+            b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
+            mover1, mover2 = b1 in self._robot_bodies or b1 == held, b2 in self._robot_bodies or b2 == held
+            if mover1 == mover2:
+                continue  # robot with itself or with what it holds, or two things neither of which is the robot
+            mover, other, geom = (b1, b2, c.geom2) if mover1 else (b2, b1, c.geom1)
+            pair = (self._part(mover), self._thing(other, geom))
+            if pair not in out:
+                out.append(pair)
+        return out
+
+    def _geom_body(self, geom: str) -> str:
+        try:
+            return self.model.body(int(self.model.geom_bodyid[self.model.geom(geom).id])).name
+        except KeyError:
+            return ""
+
+    def _geom_things(self, contacts) -> tuple[str, ...]:
+        """The things (not robot parts) named in planner contacts ``(geom, geom, distance)``."""
+        out: list[str] = []
+        m = self.model
+        for a, b, _ in contacts:
+            for name in (a, b):
+                try:
+                    g = m.geom(name).id
+                except KeyError:
+                    continue
+                body = int(m.geom_bodyid[g])
+                if body in self._robot_bodies:
+                    continue
+                thing = self._thing(body, g)
+                if thing not in out:
+                    out.append(thing)
+        return tuple(out)
+
+    def _note(self, things) -> None:
+        if not self._touched and things:
+            self._touched = tuple(things)
+
+    def _stopped(self, what: str) -> tuple[Failure, str]:
+        """The cause of an arm that did not get where it was sent: ``BLOCKED`` by what it touches, or not."""
+        pairs = [(p, t) for p, t in self.contacts_now()]
+        if not pairs:
+            return Failure.EXECUTION_FAILED, f"{what}, touching nothing"
+        self._note(dict.fromkeys(t for _, t in pairs))
+        said = "; ".join(f"the {p} ran into {t}" for p, t in pairs[:3])
+        return Failure.BLOCKED, f"{what}: {said}"
+
     def _result(self, action: str, start_path: float, t0: float, failure=None, reason="", **kw) -> MotionResult:
+        touched, self._touched = (self._touched if failure is not None else ()), ()
         return MotionResult(ok=failure is None, action=action, failure=failure, reason=reason,
-                            path_length_m=self._path - start_path, duration_s=self.data.time - t0, **kw)
+                            path_length_m=self._path - start_path, duration_s=self.data.time - t0,
+                            touched=tuple(touched), **kw)
 
     def _held_body(self) -> str | None:
         """The object touching both fingers, if any."""
@@ -186,9 +287,9 @@ class MujocoRobot:
         both = [b for b, f in touching.items() if f == self._fingers]
         return m.body(both[0]).name if both else None
 
-    def _bounds(self, *points) -> str | None:
+    def _bounds(self, *points, min_height: float | None = None) -> str | None:
         for p in points:
-            why = self.limits.check(p)
+            why = self.limits.check(p, min_height)
             if why:
                 return why
         return None
@@ -226,7 +327,12 @@ class MujocoRobot:
         return self._result("move_line", s0, t0, failure, reason, end_point=self.ee_position)
 
     def move_camera(self, pose: Pose) -> MotionResult:
-        """Put cam1's optical frame at ``pose`` (base frame), within 1 cm and 3 degrees, or say why not."""
+        """Put cam1's optical frame at ``pose`` (base frame), or say why not.
+
+        Within 1 cm and 3 degrees, and with the optical axis passing within
+        :data:`AXIS_MISS_M` of where the pose's axis meets the table (or 0.5 m
+        ahead, for a pose looking above the horizon): what the camera was aimed at.
+        """
         t0, s0 = self.data.time, self._path
         T = pose.matrix()
         why = self._bounds(T[:3, 3])
@@ -240,8 +346,10 @@ class MujocoRobot:
             got = self.world.camera_info("cam1").T_base_cam
             dp = float(np.linalg.norm(got[:3, 3] - T[:3, 3]))
             da = float(np.degrees(angle_between(got[:3, :3], T[:3, :3])))
-            if dp > 0.01 or da > 3.0:
-                failure, reason = Failure.EXECUTION_FAILED, f"camera ended {dp * 1000:.0f} mm / {da:.1f} deg off"
+            miss = _axis_miss(got, T)
+            if dp > 0.01 or da > 3.0 or miss > AXIS_MISS_M:
+                failure, reason = self._stopped(f"the camera ended {dp * 1000:.0f} mm / {da:.1f} deg off "
+                                                f"(its axis {miss * 1000:.0f} mm from where it was aimed)")
         return self._result("move_camera", s0, t0, failure, reason,
                             end_point=tuple(float(v) for v in self.world.camera_info("cam1").T_base_cam[:3, 3]))
 
@@ -273,35 +381,50 @@ class MujocoRobot:
         return self._result("push", s0, t0, end_point=end_point)
 
     def _grasp(self, grasp, yaw: float) -> tuple[Failure | None, str, np.ndarray, float]:
-        """Approach, close, verify and lift; returns (failure, reason, hand rotation, TCP height at grasp)."""
+        """Approach, close, verify and lift; returns (failure, reason, hand rotation, TCP height at grasp).
+
+        The TCP may go down to ``limits.min_grasp_tcp_height`` (fingertips just
+        above the table); where something stops the fingers on the way down
+        the cause is ``BLOCKED`` and names it.
+        """
+        floor = self.limits.min_grasp_tcp_height
         grasp = np.array(grasp, float)
-        grasp[2] = max(grasp[2], self.limits.min_tcp_height + 0.001)
+        grasp[2] = max(grasp[2], floor)
         R = top_down(closest_equivalent_yaw(yaw))
-        why = self._bounds(grasp, grasp + [0, 0, APPROACH])
+        why = self._bounds(grasp, grasp + [0, 0, APPROACH], min_height=floor)
         if why:
             return Failure.OUT_OF_BOUNDS, why, R, grasp[2]
         self._gripper(close=False)
         for target, speed in ((grasp + [0, 0, APPROACH], None), (grasp, MOVE_SPEED)):
             failure, reason = self._goto_pose(target, R) if speed is None else self._line(target, R, speed)
             if failure is not None:
+                if speed is not None:  # come back up, clear of what stopped the fingers
+                    self._line(grasp + [0, 0, APPROACH], R, MOVE_SPEED)
                 return failure, reason, R, grasp[2]
         opening = self._gripper(close=True)
         body = self._held_body()
         if body is None or opening < 0.002:
+            one = [(p, t) for p, t in self.contacts_now() if p.endswith("finger") and t != "table"]
             self._gripper(close=False)
             self._line(grasp + [0, 0, APPROACH], R, MOVE_SPEED)
+            if one:
+                self._note(dict.fromkeys(t for _, t in one))
+                return (Failure.GRASP_FAILED, f"only the {one[0][0]} touched {one[0][1]} at {_fmt(grasp)}: the "
+                        "other closed on air", R, grasp[2])
             return Failure.GRASP_FAILED, f"the fingers closed on nothing at {_fmt(grasp)}", R, grasp[2]
         z0 = float(self.data.body(body).xpos[2])
-        self._grasped_bottom = z0
         b = self.data.body(body)
         T_obj = pose_matrix(b.xpos, b.xmat.reshape(3, 3))
         self.checker.hold(body, np.linalg.inv(self._hand_pose()) @ T_obj)
         self.held = body
         failure, reason = self._line(grasp + [0, 0, APPROACH], R, MOVE_SPEED)
         if failure is None and float(self.data.body(body).xpos[2]) - z0 < LIFT_CHECK:
+            self._note((body,))
             failure, reason = Failure.GRASP_FAILED, f"{body} slipped out of the fingers while lifting"
         if failure is not None:
+            self._put_down(self.data.site_xpos[self._tcp][:2], 0.0, R, grasp[2])
             self._release()
+            self._line(self.data.site_xpos[self._tcp] + [0, 0, APPROACH], R, MOVE_SPEED)
         return failure, reason, R, grasp[2]
 
     def _hand_pose(self) -> np.ndarray:
@@ -313,34 +436,60 @@ class MujocoRobot:
         self.checker.hold(None)
         self.held = None
 
+    def _set_down(self) -> bool:
+        """Whether what the hand holds (or, holding nothing, a fingertip) now touches something else."""
+        return any(t != self.held for p, t in self.contacts_now() if p.startswith("held") or p.endswith("finger"))
+
+    def _put_down(self, xy, surface_z: float, R, z_grasp: float) -> tuple[Failure | None, str]:
+        """A guarded descent at ``xy``: straight down until the held object touches what is below it.
+
+        The hand comes down fast to 1.5 cm above where the object would touch
+        a surface at ``surface_z`` had it been grasped ``z_grasp`` above its
+        bottom, then slowly until contact (or the grasp floor), where it stops.
+        The robot needs no knowledge of where the object's bottom really is.
+        """
+        floor = max(surface_z, 0.0) + self.limits.min_grasp_tcp_height
+        here = self.data.site_xpos[self._tcp]
+        near = np.array([xy[0], xy[1], max(surface_z + z_grasp + 0.015, floor)])
+        if here[2] > near[2] + 0.002:
+            failure, reason = self._line(near, R, MOVE_SPEED, stop=self._set_down)
+            if failure is not None or self._set_down():
+                return failure, reason
+        return self._line(np.array([xy[0], xy[1], floor]), R, PLACE_SPEED, stop=self._set_down)
+
     def pick_and_place(self, grasp, yaw: float, place) -> MotionResult:
-        """Grasp at ``grasp`` (closing axis ``yaw``) and set the object down with its bottom centre at ``place``."""
+        """Grasp at ``grasp`` (closing axis ``yaw``) and set the object down with the grasped point over ``place``.
+
+        ``place`` is a point of the surface to put it on (its height, the
+        surface's); the object comes down on it in a guarded descent.
+        """
         t0, s0 = self.data.time, self._path
         place = np.asarray(place, float)
         failure, reason, R, z_grasp = self._grasp(grasp, yaw)
         if failure is not None:
             return self._result("pick_and_place", s0, t0, failure, reason)
         body = self.held
-        # the TCP stays as high above the object's bottom as it was when grasping (the body origin is its bottom)
-        tcp_place = place + [0, 0, z_grasp - self._grasped_bottom + 0.004]
-        why = self._bounds(tcp_place, tcp_place + [0, 0, APPROACH])
+        # carried as high above the place as it was grasped above the table, plus the approach
+        hover = place + [0, 0, z_grasp + APPROACH]
+        why = self._bounds(hover) or self._bounds(place + [0, 0, self.limits.min_grasp_tcp_height],
+                                                  min_height=self.limits.min_grasp_tcp_height)
         if why:
+            self._note((body,))
             failure, reason = Failure.OUT_OF_BOUNDS, f"place: {why}"
         else:
-            failure, reason = self._goto_pose(tcp_place + [0, 0, APPROACH], R)
+            failure, reason = self._goto_pose(hover, R)
             if failure is None:
-                failure, reason = self._line(tcp_place, R, MOVE_SPEED)
-        if failure is not None:  # put it back down where it came from
-            self._line(self.data.site_xpos[self._tcp] * [1, 1, 0] + [0, 0, z_grasp + 0.004], R, MOVE_SPEED)
+                failure, reason = self._put_down(place[:2], place[2], R, z_grasp)
+        if failure is not None:  # put it back down where the hand is
+            self._put_down(self.data.site_xpos[self._tcp][:2], 0.0, R, z_grasp)
             self._release()
             self._line(self.data.site_xpos[self._tcp] + [0, 0, APPROACH], R, MOVE_SPEED)
             return self._result("pick_and_place", s0, t0, failure, reason)
         end_point = self.ee_position
         self._release()
-        failure, reason = self._line(tcp_place + [0, 0, APPROACH], R, MOVE_SPEED)
+        failure, reason = self._line(self.data.site_xpos[self._tcp] + [0, 0, APPROACH], R, MOVE_SPEED)
         return self._result("pick_and_place", s0, t0, failure, reason, end_point=end_point,
                             details={"object": body})
-
 
     def lift_to_camera(self, grasp, yaw: float) -> MotionResult:
         """Grasp, show the face that was down to cam2 at its hold point, take cam2's image, put the object back.
@@ -373,12 +522,24 @@ class MujocoRobot:
             cam2 = self.world.render("cam2", depth=False)
             end_point = tuple(float(v) for v in self.data.body(body).xipos)
         back = self._goto_pose(spot, R)
+        if back[0] is not None:  # the way back down failed: try above it, higher up
+            back = self._goto_pose(spot + [0, 0, 0.1], R)
         if back[0] is None:
-            self._line(spot * [1, 1, 0] + [0, 0, z_grasp + 0.004], R, MOVE_SPEED)
+            self._put_down(spot[:2], 0.0, R, z_grasp)
         self._release()
         self._line(self.data.site_xpos[self._tcp] + [0, 0, APPROACH], R, MOVE_SPEED)
         return self._result("lift_to_camera", s0, t0, failure, reason, end_point=end_point, cam2=cam2,
                             details={"object": body})
+
+
+def _axis_miss(got: np.ndarray, want: np.ndarray) -> float:
+    """How far the optical axis of camera pose ``got`` passes from the point pose ``want`` is aimed at (m)."""
+    o, z = want[:3, 3], want[:3, 2]
+    s = -o[2] / z[2] if z[2] < -1e-6 else 0.5
+    aim = o + min(max(s, 0.05), 1.5) * z
+    d = aim - got[:3, 3]
+    axis = got[:3, 2]
+    return float(np.linalg.norm(d - (d @ axis) * axis))
 
 
 def _fmt(p) -> str:

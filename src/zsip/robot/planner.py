@@ -32,6 +32,7 @@ class Plan:
     waypoints: np.ndarray  # N x 7 joint positions
     reason: str = ""
     planning_s: float = 0.0
+    contacts: tuple = ()  # (geom, geom, distance) of a start or goal in collision: what it would touch
 
 
 class CollisionChecker:
@@ -153,12 +154,14 @@ class JointPlanner:
     def plan(self, q_start, q_goal) -> Plan:
         t0 = time.perf_counter()
         checker = self.checker
-        if checker.contacts(q_start, clearance=0.0):
-            return Plan(False, np.empty((0, 7)), "the start configuration is in collision: "
-                        + _names(checker.contacts(q_start, clearance=0.0)))
+        start_hits = checker.contacts(q_start, clearance=0.0)
+        if start_hits:
+            return Plan(False, np.empty((0, 7)), "the start configuration is in collision: " + _names(start_hits),
+                        contacts=tuple(start_hits))
         goal_hits = checker.contacts(q_goal)
         if goal_hits:
-            return Plan(False, np.empty((0, 7)), "the goal configuration is in collision: " + _names(goal_hits))
+            return Plan(False, np.empty((0, 7)), "the goal configuration is in collision: " + _names(goal_hits),
+                        contacts=tuple(goal_hits))
         if self._segment_free(q_start, q_goal):
             return Plan(True, np.array([q_start, q_goal]), planning_s=time.perf_counter() - t0)
         ss = self.og.SimpleSetup(self.space)

@@ -101,6 +101,7 @@ class WorldConfig:
 
     width: int = 640
     height: int = 480
+    detail_scale: int = 3  # the wrist camera's native resolution as a multiple of the image sent (1920 x 1440)
     cam1_fovy: float = 58.0
     cam2_fovy: float = 45.0
     shadows: bool = True
@@ -279,8 +280,8 @@ def _add_room(spec: mujoco.MjSpec, config: WorldConfig) -> None:
     for g in spec.geoms:
         if g.name.startswith(("floor", "wall_", "table", "cam2_")):
             g.castshadow = False
-    spec.visual.global_.offwidth = max(config.width, 640)
-    spec.visual.global_.offheight = max(config.height, 480)
+    spec.visual.global_.offwidth = max(config.width * config.detail_scale, 640)
+    spec.visual.global_.offheight = max(config.height * config.detail_scale, 480)
     spec.visual.quality.shadowsize = config.shadow_size
     spec.visual.map.znear = 0.01
     spec.stat.extent = 1.5
@@ -330,6 +331,7 @@ class World:
         self.model = self.spec.compile()
         self.data = mujoco.MjData(self.model)
         self._renderer: mujoco.Renderer | None = None
+        self._detail_renderers: dict[int, mujoco.Renderer] = {}
         self._index_labels()
         self._arm_qadr = np.array([self.model.jnt_qposadr[self.model.joint(j).id] for j in ARM_JOINTS])
         self._finger_qadr = np.array([self.model.jnt_qposadr[self.model.joint(j).id] for j in FINGER_JOINTS])
@@ -448,10 +450,10 @@ class World:
             raise UnknownNameError("camera", camera, self.cameras)
         return self.model.camera("panda/cam1" if camera == "cam1" else "cam2").id
 
-    def camera_info(self, camera: str = "cam1") -> CameraInfo:
-        """Intrinsics and the base-frame pose of the camera's OpenCV optical frame."""
+    def camera_info(self, camera: str = "cam1", scale: int = 1) -> CameraInfo:
+        """Intrinsics and the base-frame pose of the camera's OpenCV optical frame (``scale`` x the image size)."""
         cid = self._cam_id(camera)
-        w, h = self.config.width, self.config.height
+        w, h = self.config.width * scale, self.config.height * scale
         f = (h / 2) / np.tan(np.radians(self.model.cam_fovy[cid]) / 2)
         K = np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1.0]])
         T_world_cam = np.eye(4)
@@ -465,12 +467,21 @@ class World:
 
     @property
     def renderer(self) -> mujoco.Renderer:
-        if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.model, self.config.height, self.config.width)
-        return self._renderer
+        return self._renderer_at(1)
 
-    def _update(self, cid: int) -> None:
-        r = self.renderer
+    def _renderer_at(self, scale: int) -> mujoco.Renderer:
+        """One renderer per image size, made on first use (scale 1: the images sent; more: native detail)."""
+        if scale == 1:
+            if self._renderer is None:
+                self._renderer = mujoco.Renderer(self.model, self.config.height, self.config.width)
+            return self._renderer
+        if scale not in self._detail_renderers:
+            self._detail_renderers[scale] = mujoco.Renderer(self.model, self.config.height * scale,
+                                                            self.config.width * scale)
+        return self._detail_renderers[scale]
+
+    def _update(self, cid: int, r: mujoco.Renderer | None = None) -> None:
+        r = r or self.renderer
         r.update_scene(self.data, camera=cid)
         flags = r.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.config.shadows
@@ -478,20 +489,21 @@ class World:
         flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
         flags[mujoco.mjtRndFlag.mjRND_HAZE] = 0
 
-    def render_rgb(self, camera: str = "cam1") -> np.ndarray:
-        self._update(self._cam_id(camera))
-        return self.renderer.render().copy()
+    def render_rgb(self, camera: str = "cam1", scale: int = 1) -> np.ndarray:
+        r = self._renderer_at(scale)
+        self._update(self._cam_id(camera), r)
+        return r.render().copy()
 
-    def render_depth(self, camera: str = "cam1") -> np.ndarray:
-        r = self.renderer
+    def render_depth(self, camera: str = "cam1", scale: int = 1) -> np.ndarray:
+        r = self._renderer_at(scale)
         r.enable_depth_rendering()
         try:
-            self._update(self._cam_id(camera))
+            self._update(self._cam_id(camera), r)
             return r.render().astype(np.float32)
         finally:
             r.disable_depth_rendering()
 
-    def render_seg(self, camera: str = "cam1", only: set[str] | None = None) -> np.ndarray:
+    def render_seg(self, camera: str = "cam1", only: set[str] | None = None, scale: int = 1) -> np.ndarray:
         """Label index per pixel; with ``only``, every geom not of those labels is left out (unoccluded view)."""
         m = self.model
         saved = None
@@ -499,10 +511,10 @@ class World:
             keep = np.isin(self._geom_label[:-1], [self.labels.index(x) for x in only])
             saved = m.geom_group.copy()
             m.geom_group[~keep] = 5  # a group the default options do not draw
-        r = self.renderer
+        r = self._renderer_at(scale)
         r.enable_segmentation_rendering()
         try:
-            self._update(self._cam_id(camera))
+            self._update(self._cam_id(camera), r)
             raw = r.render()
         finally:
             r.disable_segmentation_rendering()
@@ -511,16 +523,20 @@ class World:
         ids = np.where(raw[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), raw[..., 0], -1)
         return self._geom_label[ids]
 
-    def render(self, camera: str = "cam1", depth: bool | None = None) -> Frame:
-        """RGB, depth (cam1 only unless asked), segmentation and camera of one view, at the current state."""
+    def render(self, camera: str = "cam1", depth: bool | None = None, scale: int = 1) -> Frame:
+        """RGB, depth (cam1 only unless asked), segmentation and camera of one view, at the current state.
+
+        ``scale`` renders at that multiple of the configured size (a camera's
+        native resolution, for zoomed views), with the intrinsics to match.
+        """
         if depth is None:
             depth = camera == "cam1"
         return Frame(
-            rgb=self.render_rgb(camera),
-            depth=self.render_depth(camera) if depth else None,
-            seg=self.render_seg(camera),
+            rgb=self.render_rgb(camera, scale),
+            depth=self.render_depth(camera, scale) if depth else None,
+            seg=self.render_seg(camera, scale=scale),
             labels=list(self.labels),
-            camera=self.camera_info(camera),
+            camera=self.camera_info(camera, scale),
             state=self.snapshot(),
         )
 
@@ -549,9 +565,10 @@ class World:
             mujoco.mj_copyData(self.data, self.model, keep)
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        for r in [self._renderer, *self._detail_renderers.values()]:
+            if r is not None:
+                r.close()
+        self._renderer, self._detail_renderers = None, {}
 
     def __enter__(self) -> World:
         return self

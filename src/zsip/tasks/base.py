@@ -6,8 +6,6 @@ decorates it with :func:`register`; nothing else needs to change to add one.
 
 from __future__ import annotations
 
-import re
-import unicodedata
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, replace
 from typing import ClassVar, Literal
@@ -17,38 +15,53 @@ import numpy as np
 from zsip.errors import UnknownNameError, ZsipError
 from zsip.sim.poses import quat_from_matrix, rotation_between, yaw_of
 from zsip.sim.world import CAM2_HOLD_POINT, CAM2_POS, Placed, World, WorldConfig
+from zsip.tasks.grading import COMMON_OBJECTS, Verdict, grade, normalise  # noqa: F401 (normalise re-exported)
 from zsip.types import Action, Pose, Vec3
 
 Category = Literal["push", "grasp", "lift", "observe"]
 
 
-def normalise(text: str) -> str:
-    """Lower case, accents and punctuation stripped, single spaces, leading articles dropped."""
-    text = unicodedata.normalize("NFKD", text).encode("ascii", "ignore").decode()
-    text = re.sub(r"[^a-z0-9]+", " ", text.lower()).strip()
-    return re.sub(r"^(a|an|the|some)\s+", "", text)
-
-
 @dataclass(frozen=True)
 class Answer:
-    """The ground truth of a query and the other phrasings accepted for it."""
+    """The ground truth of a query: what is accepted, its rejected near-misses, and what is too vague to count.
+
+    ``text`` and ``synonyms`` are accepted; ``rejected`` are near-misses that
+    must fail ("usb cable" for the pen drive); ``vague`` are phrasings that
+    name no single thing ("clips"): graded ambiguous. ``kind`` is ``"text"``
+    for a printed word (matched on the word itself, case- and
+    mirror-insensitively) and ``"object"`` otherwise. The grader is
+    :func:`zsip.tasks.grading.grade`.
+    """
 
     text: str
     synonyms: tuple[str, ...] = ()
+    rejected: tuple[str, ...] = ()
+    vague: tuple[str, ...] = ()
+    kind: Literal["object", "text"] = "object"
 
     @property
     def accepted(self) -> tuple[str, ...]:
         return (self.text, *self.synonyms)
 
-    def matches(self, reply: str | None) -> bool:
-        """True when the reply, normalised, is or contains an accepted phrasing as whole words.
+    def grade(self, reply: str | None, query: str = "") -> Verdict:
+        """The rule grader's verdict (correct, wrong, ambiguous) on the answer field ``reply``."""
+        return grade(reply, self.accepted, self.rejected, self.vague, kind=self.kind, others=other_objects(),
+                     query=query)
 
-        Text matching only; the agent adds a sentence-embedding fallback on top.
-        """
-        if not reply:
-            return False
-        said = f" {normalise(reply)} "
-        return any(f" {normalise(a)} " in said for a in self.accepted)
+    def matches(self, reply: str | None) -> bool:
+        """True when the rule grader calls ``reply`` correct."""
+        return self.grade(reply).correct
+
+
+def other_objects() -> tuple[str, ...]:
+    """What else an answer may name: every object phrase a registered task accepts or rejects, and common objects."""
+    found: dict[str, None] = {}
+    for cls in _REGISTRY.values():
+        ans = cls.answer
+        if isinstance(ans, Answer) and ans.kind == "object":
+            found.update(dict.fromkeys((*ans.accepted, *ans.rejected)))
+    found.update(dict.fromkeys(COMMON_OBJECTS))
+    return tuple(found)
 
 
 # ------------------------------------------------------------- annotations
@@ -96,6 +109,7 @@ class Goal:
     occluders: tuple[str, ...] = ()
     min_brightness: float | None = None
     min_fraction: float = 0.5
+    text: str | None = None  # what a text face says (set per scene by Task.goal_for): OCR must read it
 
 
 @dataclass
@@ -119,6 +133,14 @@ class Scene:
 
     def evaluate(self, answer: str | None) -> bool:
         return self.task.evaluate(self, answer)
+
+    def grade(self, answer: str | None) -> Verdict:
+        return self.task.grade(self, answer)
+
+    @property
+    def goal(self) -> Goal | None:
+        """The goal to see in this scene (a text goal knows the words printed in it)."""
+        return self.task.goal_for(self)
 
 
 class Task(ABC):
@@ -158,8 +180,23 @@ class Task(ABC):
         return self.answer_for(scene).text
 
     def evaluate(self, scene: Scene, answer: str | None) -> bool:
-        """Success of an episode: the answer given matches the ground truth."""
-        return self.answer_for(scene).matches(answer)
+        """Success of an episode: the grader calls the answer given correct (:meth:`grade`)."""
+        return self.grade(scene, answer).correct
+
+    def grade(self, scene: Scene, answer: str | None) -> Verdict:
+        """The rule grader's verdict on ``answer``; a task judged on its state, by that state (grader ``"state"``)."""
+        if self.judged_on == "state":
+            ok = bool(self.evaluate(scene, answer))
+            why = "the final state meets the task's condition" if ok else "the final state misses the task's condition"
+            return Verdict("correct" if ok else "wrong", why, grader="state", answer=answer)
+        return self.answer_for(scene).grade(answer, self.query)
+
+    def goal_for(self, scene: Scene) -> Goal | None:
+        """The goal of ``scene``: the task's, with the text to read filled in for a text face (per seed)."""
+        goal = self.goal
+        if goal is not None and goal.text is None and goal.label.endswith("/text") and scene.info.get("text"):
+            goal = replace(goal, text=str(scene.info["text"]))
+        return goal
 
     def reveal(self, scene: Scene) -> None:
         """Kinematically undo the occlusion — proof that the scene is solvable in principle.
@@ -216,12 +253,24 @@ def at(origin: np.ndarray, yaw: float, local_xy, z: float = 0.0) -> tuple[float,
 _REGISTRY: dict[str, type[Task]] = {}
 
 
-def register(cls: type[Task]) -> type[Task]:
-    """Class decorator: make a task available by its ``id``."""
-    if cls.id in _REGISTRY and _REGISTRY[cls.id] is not cls:
-        raise ZsipError(f"two tasks claim the id {cls.id!r}")
-    _REGISTRY[cls.id] = cls
-    return cls
+def register(task: type[Task] | str | None = None, **metadata):
+    """Class decorator making a task available by its id, with its metadata (as ManiSkill registers its envs).
+
+    ``@register("task4", paper_id="IV", category="grasp")`` sets those class
+    attributes and registers the class; a bare ``@register`` (or
+    ``register(cls)``) registers a class that sets ``id`` itself.
+    """
+    def add(cls: type[Task]) -> type[Task]:
+        if isinstance(task, str):
+            cls.id = task
+        for name, value in metadata.items():
+            setattr(cls, name, value)
+        if cls.id in _REGISTRY and _REGISTRY[cls.id] is not cls:
+            raise ZsipError(f"two tasks claim the id {cls.id!r}")
+        _REGISTRY[cls.id] = cls
+        return cls
+
+    return add(task) if isinstance(task, type) else add
 
 
 def registry() -> dict[str, type[Task]]:

@@ -11,6 +11,7 @@ from PIL import Image
 
 from zsip.perception.enhanced import MODES, annotate
 from zsip.perception.segment import ObjectInfo
+from zsip.perception.sidecar import save_overlay
 from zsip.sim.files import json_default, prepare_dir
 from zsip.sim.world import describe
 from zsip.tasks.base import Scene
@@ -74,7 +75,7 @@ def write_snapshot(scene: Scene, out: Path) -> list[Path]:
     if task.goal is not None:
         frame = cam1 if task.goal.camera == "cam1" else cam2
         info["goal"] = {"label": task.goal.label, "camera": task.goal.camera,
-                        "visibility": goal_visibility(world, task.goal, frame).to_dict()}
+                        "visibility": goal_visibility(world, scene.goal, frame).to_dict()}
     (out / "scene.json").write_text(json.dumps(info, indent=2, default=json_default))
     written.append(out / "scene.json")
     return written
@@ -96,9 +97,7 @@ def write_enhanced(scene: Scene, frame: Frame, out: Path) -> list[Path]:
             eo = annotate(frame.rgb, mode, mask=mask, camera=frame.camera, depth=frame.depth)
         except ValueError:  # e.g. the marker hidden by the arm: nothing to draw in that mode
             continue
-        path = out / f"cam1_eo_{mode}.png"
-        Image.fromarray(eo.image).save(path)
-        written.append(path)
+        written += save_overlay(out / f"cam1_eo_{mode}.png", eo.image)  # the PNG and its .labels.json
     return written
 
 

@@ -20,15 +20,17 @@ from zsip.tasks.base import Answer, Goal, OracleAnnotation, Task, at, push_throu
 from zsip.types import Push
 
 
-@register
+@register("task1", paper_id="I", category="push")
 class Task1(Task):
-    id = "task1"
-    paper_id = "I"
     title = "push the eraser off the box of paper clips"
-    category = "push"
     query = "What is under the eraser?"
-    answer = Answer("box of paper clips", ("paper clips", "paperclips", "paper clip box", "paperclip box",
-                                           "box of paperclips", "clips"))
+    answer = Answer(
+        "box of paper clips",
+        ("paper clips", "paperclips", "paper clip", "paperclip", "paper clip box", "paperclip box", "box of paperclips",
+         "box of paper clip", "paper clip container", "container of paper clips"),
+        rejected=("binder clips", "bulldog clips", "clothes pins", "clothespins", "staples", "box of staples",
+                  "thumbtacks", "drawing pins", "push pins", "safety pins", "rubber bands", "bobby pins"),
+        vague=("clips", "box", "small box", "metal clips", "stationery", "office supplies", "container"))
     goal = Goal("paperclip_box", occluders=("eraser",))
 
     def layout(self, rng, origin, yaw, info):

@@ -30,14 +30,14 @@ SHADOW_DIR = np.array(SUN_DIR[:2]) / np.linalg.norm(SUN_DIR[:2])
 LIT_BRIGHTNESS = 70.0
 
 
-@register
+@register("task2", paper_id="II", category="push")
 class Task2(Task):
-    id = "task2"
-    paper_id = "II"
     title = "move the tin to light the screw in its shadow"
-    category = "push"
     query = "What is hidden in the shadow of the aluminium tin?"
-    answer = Answer("screw", ("a screw", "metal screw", "bolt", "steel screw", "small screw"))
+    answer = Answer("screw", ("metal screw", "steel screw", "small screw", "wood screw", "machine screw", "silver screw"),
+                    rejected=("nail", "bolt", "rivet", "pin", "needle", "nut", "washer", "key", "paper clip", "coin"),
+                    vague=("metal object", "metal piece", "piece of metal", "fastener", "hardware", "small object",
+                           "something metallic", "object"))
     goal = Goal("screw", occluders=("tin",), min_brightness=LIT_BRIGHTNESS)
     shadows = True
     origin = (0.44, 0.05)

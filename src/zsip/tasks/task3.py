@@ -20,15 +20,18 @@ from zsip.tasks.base import Answer, Goal, OracleAnnotation, Task, at, push_throu
 from zsip.types import Push
 
 
-@register
+@register("task3", paper_id="III", category="push")
 class Task3(Task):
-    id = "task3"
-    paper_id = "III"
     title = "push the Lego blocks off the pen drive"
-    category = "push"
     query = "What is under the Lego blocks?"
-    answer = Answer("pen drive", ("usb stick", "usb drive", "flash drive", "thumb drive", "memory stick",
-                                  "usb flash drive", "pendrive", "usb key", "usb"))
+    answer = Answer(
+        "pen drive",
+        ("usb stick", "usb drive", "flash drive", "thumb drive", "memory stick", "usb flash drive", "pendrive",
+         "usb key", "usb memory stick", "usb thumb drive", "thumbdrive", "flashdrive", "usb flash memory",
+         "usb memory", "jump drive", "usb pen drive", "usb flash stick", "flash memory stick"),
+        rejected=("usb cable", "marker", "pen", "cable", "usb adapter", "usb plug", "usb charger", "sd card",
+                  "lighter", "highlighter", "battery", "usb hub", "usb port", "connector", "dongle", "usb dongle"),
+        vague=("usb", "drive", "stick", "electronic device", "storage device", "device", "memory device", "gadget"))
     goal = Goal("pen_drive", occluders=("lego_blocks",))
 
     def layout(self, rng, origin, yaw, info):

@@ -22,12 +22,9 @@ WORDS = ("ROBOT", "PANDA", "TIGER", "OCEAN", "PIANO", "MANGO", "CLOUD", "RIVER",
 BLOCK = (0.06, 0.06, 0.04)
 
 
-@register
+@register("task4", paper_id="IV", category="grasp")
 class Task4(Task):
-    id = "task4"
-    paper_id = "IV"
     title = "lift the blue block off the printed word"
-    category = "grasp"
     query = "What is written under the blue block?"
     goal = Goal("paper/text", occluders=("blue_block",))
 
@@ -43,7 +40,8 @@ class Task4(Task):
         ]
 
     def answer_for(self, scene):
-        return Answer(scene.info["text"])
+        word = scene.info["text"]
+        return Answer(word, kind="text", rejected=tuple(w for w in WORDS if w != word))
 
     def annotate(self, world, info):
         sheet = world.object_pose("paper")

@@ -27,12 +27,9 @@ WALL_H = 0.06
 RED = (0.045, 0.045, 0.045)
 
 
-@register
+@register("task5", paper_id="V", category="grasp")
 class Task5(Task):
-    id = "task5"
-    paper_id = "V"
     title = "put two objects into the box keeping their left/right order"
-    category = "grasp"
     query = ("Place the red block and the green block structure inside the cardboard box, keeping their "
              "left/right positions relative to each other.")
     origin = (0.44, 0.0)

@@ -19,12 +19,9 @@ from zsip.types import Lift
 WORDS = ("MONDAY", "GALAXY", "ORANGE", "SUNSET", "PUZZLE", "CASTLE", "PLANET", "MARKER", "FOREST", "WINDOW")
 
 
-@register
+@register("task6", paper_id="VI", category="lift")
 class Task6(Task):
-    id = "task6"
-    paper_id = "VI"
     title = "lift the eraser to read its underside in cam2"
-    category = "lift"
     query = "What is written under the eraser?"
     goal = Goal("eraser/text", camera="cam2", occluders=("eraser",))
 
@@ -34,7 +31,8 @@ class Task6(Task):
         return [Placed(lib.eraser(word), at(origin, yaw, (0, 0)), yaw)]
 
     def answer_for(self, scene):
-        return Answer(scene.info["text"])
+        word = scene.info["text"]
+        return Answer(word, kind="text", rejected=tuple(w for w in WORDS if w != word))
 
     def annotate(self, world, info):
         step = Lift(grasp_point(world, "eraser"), closing_yaw(world, "eraser"), "eraser")

@@ -24,16 +24,15 @@ PHRASES = {
     "Spanish": ("No\ntirar", ("espanol", "castellano", "spanish language")),
     "Italian": ("Non\ngettare", ("italiano", "italian language")),
 }
+#: languages no seed prints: named instead of the right one, they are wrong answers, not unknown words
+OTHER_LANGUAGES = ("english", "dutch", "portuguese", "latin", "romanian", "catalan", "swedish", "danish", "polish")
 GAP = 0.004
 SIDE = (0.06, 0.04, 0.045)
 
 
-@register
+@register("task7", paper_id="VII", category="lift")
 class Task7(Task):
-    id = "task7"
-    paper_id = "VII"
     title = "push the eraser out from between two blocks, then lift it to cam2"
-    category = "lift"
     query = "What language is the text written in on the black eraser?"
     goal = Goal("eraser/text", camera="cam2", occluders=("eraser",))
     origin = (0.42, 0.0)
@@ -51,7 +50,9 @@ class Task7(Task):
 
     def answer_for(self, scene):
         language = scene.info["language"]
-        return Answer(language, PHRASES[language][1])
+        others = tuple(n for lang, (_, names) in PHRASES.items() if lang != language for n in (lang, *names))
+        return Answer(language, PHRASES[language][1], rejected=(*others, *OTHER_LANGUAGES),
+                      vague=("european language", "romance language", "foreign language", "latin script"))
 
     def annotate(self, world, info):
         p = world.object_pose("eraser")

@@ -29,14 +29,14 @@ CAMERA_TILT = np.radians(35.0)
 CAMERA_HEIGHT = 0.35
 
 
-@register
+@register("task8", paper_id="VIII", category="observe")
 class Task8(Task):
-    id = "task8"
-    paper_id = "VIII"
     title = "look under the book into the cup"
-    category = "observe"
     query = "What is inside the cup behind the book?"
-    answer = Answer("strawberry", ("a strawberry", "strawberries", "berry", "red berry"))
+    answer = Answer("strawberry", ("strawberries", "red strawberry", "fresh strawberry", "ripe strawberry"),
+                    rejected=("raspberry", "cherry", "tomato", "cherry tomato", "red ball", "apple", "radish",
+                              "lychee", "red pepper", "chili", "blackberry"),
+                    vague=("berry", "red berry", "fruit", "red fruit", "food", "red object", "something red"))
     # seeing the strawberry's top through the gap is enough to name it
     goal = Goal("strawberry", occluders=("book",), min_fraction=0.25)
     origin = (0.55, 0.0)

@@ -18,43 +18,24 @@ from __future__ import annotations
 
 import inspect
 import json
-import re
 from collections.abc import Sequence
 from typing import Any
 
 from zsip.extras import require
-from zsip.vlm.base import (
-    BaseVLM,
-    ImagePart,
-    JsonSchema,
-    Message,
-    ProviderReply,
-    TextPart,
-    VLMSettings,
-    api_key_from_env,
-    check_base_url,
-)
-from zsip.vlm.errors import VLMSpecError
-from zsip.vlm.openai_client import translate_sdk_error
+from zsip.vlm.base import ImagePart, JsonSchema, Message, ProviderReply, split_system
+from zsip.vlm.hosted import HostedVLM
 from zsip.vlm.usage import Usage, anthropic_image_tokens
 
 
 def to_anthropic(messages: Sequence[Message]) -> tuple[str | None, list[dict[str, Any]]]:
     """(system text, alternating user/assistant messages of content blocks)."""
-    system = "\n\n".join(m.text for m in messages if m.role == "system") or None
+    system, turns = split_system(messages)
     out: list[dict[str, Any]] = []
-    for m in messages:
-        if m.role == "system":
-            continue
-        blocks: list[dict[str, Any]] = []
-        for p in m.parts:
-            if isinstance(p, TextPart):
-                if p.text:
-                    blocks.append({"type": "text", "text": p.text})
-            elif isinstance(p, ImagePart):
-                blocks.append({"type": "image", "source": {"type": "base64", "media_type": p.mime, "data": p.data_b64}})
-        if not blocks:
-            blocks = [{"type": "text", "text": "(empty)"}]
+    for m in turns:
+        blocks = m.map_parts(
+            text=lambda p: {"type": "text", "text": p.text} if p.text else None,
+            image=lambda p: {"type": "image", "source": {"type": "base64", "media_type": p.mime, "data": p.data_b64}},
+        ) or [{"type": "text", "text": "(empty)"}]
         if out and out[-1]["role"] == m.role:
             out[-1]["content"].extend(blocks)
         else:
@@ -64,46 +45,17 @@ def to_anthropic(messages: Sequence[Message]) -> tuple[str | None, list[dict[str
     return system, out
 
 
-class AnthropicVLM(BaseVLM):
+class AnthropicVLM(HostedVLM):
     """Claude models through the ``anthropic`` SDK."""
 
     provider = "anthropic"
-    supports_json_schema = True
-
-    def __init__(
-        self,
-        model: str,
-        settings: VLMSettings | None = None,
-        *,
-        base_url: str | None = None,
-        api_key_env: str = "ANTHROPIC_API_KEY",
-        structured: bool = True,
-        spec: str | None = None,
-        **kwargs: Any,
-    ):
-        super().__init__(model, settings, spec=spec, **kwargs)
-        self.api_key_env = api_key_env
-        check_base_url(base_url, key_env=api_key_env, provider=self.provider)
-        self.base_url = base_url
-        self.supports_json_schema = bool(structured)
-        require("anthropic")
-        api_key_from_env(self.api_key_env, provider=self.provider)
-        self._sdk = self._make_sdk()
-
-    @classmethod
-    def from_spec(cls, arg: str, **settings: Any) -> AnthropicVLM:
-        if not arg.strip():
-            raise VLMSpecError("anthropic needs a model name: anthropic:MODEL, e.g. anthropic:claude-3-5-sonnet-20241022")
-        return cls(arg.strip(), **settings)
+    sdk_module = "anthropic"
+    key_env = "ANTHROPIC_API_KEY"
+    spec_needs = "a model name: anthropic:MODEL, e.g. anthropic:claude-3-5-sonnet-20241022"
 
     def _make_sdk(self) -> Any:
         anthropic = require("anthropic")
-        return anthropic.Anthropic(
-            api_key=api_key_from_env(self.api_key_env, provider=self.provider),
-            base_url=self.base_url,
-            timeout=self.settings.timeout_s,
-            max_retries=0,
-        )
+        return anthropic.Anthropic(api_key=self._key(), base_url=self.base_url, timeout=self.settings.timeout_s, max_retries=0)
 
     def _sdk_takes_temperature(self) -> bool:
         if self._takes_temperature is None:
@@ -123,7 +75,6 @@ class AnthropicVLM(BaseVLM):
         self, messages: Sequence[Message], *, json_schema: JsonSchema | None, temperature: float | None, max_tokens: int,
         question: Any = None,
     ) -> ProviderReply:
-        anthropic = require("anthropic")
         system, msgs = to_anthropic(messages)
         kwargs: dict[str, Any] = {"model": self.model, "messages": msgs, "max_tokens": max_tokens}
         if system:
@@ -135,7 +86,7 @@ class AnthropicVLM(BaseVLM):
                 kwargs["extra_body"] = {"temperature": temperature}
         tool_name = None
         if json_schema is not None:
-            tool_name = re.sub(r"[^A-Za-z0-9_-]", "_", json_schema.name)[:64] or "reply"
+            tool_name = json_schema.safe_name
             kwargs["tools"] = [
                 {
                     "name": tool_name,
@@ -144,15 +95,7 @@ class AnthropicVLM(BaseVLM):
                 }
             ]
             kwargs["tool_choice"] = {"type": "tool", "name": tool_name}
-        try:
-            msg = self.sdk.messages.create(**kwargs)
-        except Exception as exc:
-            err = translate_sdk_error(
-                exc, anthropic, provider=self.provider, timeout_s=self.settings.timeout_s, key_hint=self.api_key_env
-            )
-            if err is None:
-                raise
-            raise err from exc
+        msg = self._request(self.sdk.messages.create, **kwargs)
         text = ""
         blocks = list(msg.content or [])
         if tool_name is not None:
@@ -169,8 +112,3 @@ class AnthropicVLM(BaseVLM):
             inp += int(getattr(u, "cache_read_input_tokens", 0) or 0)
             usage = Usage(input_tokens=inp, output_tokens=int(u.output_tokens or 0))
         return ProviderReply(text=text, usage=usage, raw=msg.model_dump(mode="json"), model=msg.model or self.model)
-
-    def close(self) -> None:
-        if self._sdk is not None:
-            self._sdk.close()
-            self._sdk = None

@@ -33,17 +33,18 @@ import hashlib
 import io
 import logging
 import os
+import re
 import threading
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
+from typing import Any, ClassVar, Literal, Protocol, Self, runtime_checkable
 
 import numpy as np
 
-from zsip.vlm.errors import MissingAPIKey, VLMError
+from zsip.vlm.errors import MissingAPIKey, VLMError, VLMSpecError
 from zsip.vlm.retry import RetryPolicy, call_with_retries
 from zsip.vlm.usage import PriceTable, Usage, UsageTracker, estimate_text_tokens, openai_image_tokens
 
@@ -217,6 +218,21 @@ class Message:
     def images(self) -> list[ImagePart]:
         return [p for p in self.parts if isinstance(p, ImagePart)]
 
+    def map_parts(self, text: Callable[[TextPart], Any], image: Callable[[ImagePart], Any]) -> list[Any]:
+        """Each part in order through ``text`` or ``image`` (a provider's content blocks); ``None`` results are left out."""
+        out = (text(p) if isinstance(p, TextPart) else image(p) for p in self.parts)
+        return [b for b in out if b is not None]
+
+
+#: what a request may be: a bare prompt, one message or a sequence of them (see :func:`as_messages`)
+Request = str | Message | Sequence[Message]
+
+
+def split_system(messages: Sequence[Message]) -> tuple[str | None, list[Message]]:
+    """(the system messages' text joined by blank lines, or ``None``; the other messages), for APIs that take it apart."""
+    system = "\n\n".join(m.text for m in messages if m.role == "system") or None
+    return system, [m for m in messages if m.role != "system"]
+
 
 def as_messages(messages: str | Message | Iterable[Message]) -> list[Message]:
     """Accept a bare prompt string, one message or a sequence of them."""
@@ -240,6 +256,11 @@ class JsonSchema:
     name: str
     schema: dict[str, Any]
     description: str = ""
+
+    @property
+    def safe_name(self) -> str:
+        """The name as a tool / response-format name: letters, digits, ``_`` and ``-``, at most 64 of them."""
+        return re.sub(r"[^A-Za-z0-9_-]", "_", self.name)[:64] or "reply"
 
 
 # ------------------------------------------------------------------ reply
@@ -351,15 +372,8 @@ class VLM(Protocol):
     usage: UsageTracker
     supports_json_schema: bool
 
-    def complete(
-        self,
-        messages: str | Message | Sequence[Message],
-        *,
-        json_schema: JsonSchema | None = None,
-        temperature: float | None = None,
-        max_tokens: int | None = None,
-        question: Any = None,
-    ) -> VLMReply: ...
+    def complete(self, messages: Request, *, json_schema: JsonSchema | None = None, temperature: float | None = None,
+                 max_tokens: int | None = None, question: Any = None) -> VLMReply: ...
 
     def encode_image(self, image: Any) -> ImagePart: ...
 
@@ -383,6 +397,9 @@ class BaseVLM(ABC):
     provider: ClassVar[str] = "base"
     supports_json_schema: bool = False
     free: ClassVar[bool] = False  # tokens cost nothing (a local model)
+    #: what ``provider:ARG`` must give, e.g. ``"a model name: openai:MODEL, e.g. openai:gpt-4o"``;
+    #: empty: :meth:`from_spec` passes ``ARG`` on as it is, even when empty
+    spec_needs: ClassVar[str] = ""
 
     def __init__(self, model: str, settings: VLMSettings | None = None, *, spec: str | None = None, **kwargs: Any):
         settings, rest = split_settings(settings, dict(kwargs))
@@ -395,6 +412,15 @@ class BaseVLM(ABC):
         self.settings = settings
         self.spec = spec or f"{self.provider}:{model}"
         self.usage = UsageTracker(settings.prices, free=self.free)
+
+    @classmethod
+    def from_spec(cls, arg: str, **settings: Any) -> Self:
+        """The client for ``provider:ARG`` (what :func:`~zsip.vlm.factory.make_vlm` calls)."""
+        if not cls.spec_needs:
+            return cls(arg, **settings)
+        if not arg.strip():
+            raise VLMSpecError(f"{cls.provider} needs {cls.spec_needs}")
+        return cls(arg.strip(), **settings)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.spec!r})"
@@ -434,19 +460,21 @@ class BaseVLM(ABC):
         return openai_image_tokens(part.width, part.height, part.detail)
 
     # -- the call
-    def complete(
-        self,
-        messages: str | Message | Sequence[Message],
-        *,
-        json_schema: JsonSchema | None = None,
-        temperature: float | None = None,
-        max_tokens: int | None = None,
+    def complete(self, messages: Request, *, json_schema: JsonSchema | None = None, temperature: float | None = None,
+                 max_tokens: int | None = None, question: Any = None) -> VLMReply:
+        """One request; ``question`` is the typed question the messages render (opaque here, see :class:`Describable`).
+
+        Unset ``temperature`` and ``max_tokens`` come from the settings; :meth:`_complete` makes the call.
+        """
+        temp = self.settings.temperature if temperature is None else temperature
+        return self._complete(as_messages(messages), json_schema=json_schema, temperature=temp,
+                              max_tokens=max_tokens or self.settings.max_tokens, question=question)
+
+    def _complete(
+        self, msgs: list[Message], *, json_schema: JsonSchema | None, temperature: float | None, max_tokens: int,
         question: Any = None,
     ) -> VLMReply:
-        """One request; ``question`` is the typed question the messages render (opaque here, see :class:`Describable`)."""
-        msgs = as_messages(messages)
-        temp = self.settings.temperature if temperature is None else temperature
-        mtok = max_tokens or self.settings.max_tokens
+        """:meth:`_send` under the retry policy, timed, with its usage filled in and accounted."""
         n_images = sum(len(m.images) for m in msgs)
         log.debug(
             "%s: request of %d message(s), %d image(s), json_schema=%s",
@@ -460,7 +488,8 @@ class BaseVLM(ABC):
             attempts += 1
             t = time.perf_counter()
             try:
-                out = self._send(msgs, json_schema=json_schema, temperature=temp, max_tokens=mtok, question=question)
+                out = self._send(msgs, json_schema=json_schema, temperature=temperature, max_tokens=max_tokens,
+                                 question=question)
             except VLMError as exc:  # before the retry policy logs it: a server may echo the key back
                 scrub_secrets(exc, self._secrets())
                 raise

@@ -42,6 +42,10 @@ deleted, so a reader's work is never lost (the stale folders are left as
 they are). Folder numbers are claimed with an atomic ``mkdir``, so several
 processes may share one ``DIR``.
 
+Progress: :meth:`FilesVLM.notify` appends a line to ``DIR/progress.log``
+(the loop may call it as each step begins and ends). ``DIR/README.txt`` says
+in a few lines how to answer.
+
 ``DIR`` is created when missing; a ``DIR`` that cannot be written raises
 :class:`~zsip.vlm.errors.VLMError` at once, naming the path and what is
 needed. Replies cost nothing; tokens are estimated as for any provider that
@@ -316,7 +320,7 @@ class FilesVLM(BaseVLM):
                     f"renames it to reply.txt (a rerun with the same DIR waits on this folder again; set the time-out "
                     f"with files:DIR?timeout=SECONDS)", provider=self.provider,
                 )
-            time.sleep(min(self.poll_s, max(0.0, deadline - time.monotonic())) or self.poll_s)
+            time.sleep(self.poll_s)
 
     # -- one request
     def _send(self, messages: Sequence[Message], *, json_schema: JsonSchema | None, temperature: float | None,

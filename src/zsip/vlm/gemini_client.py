@@ -16,19 +16,9 @@ from collections.abc import Sequence
 from typing import Any
 
 from zsip.extras import require
-from zsip.vlm.base import (
-    BaseVLM,
-    ImagePart,
-    JsonSchema,
-    Message,
-    ProviderReply,
-    TextPart,
-    VLMSettings,
-    api_key_from_env,
-    check_base_url,
-    exception_chain_names,
-)
-from zsip.vlm.errors import VLMConnectionError, VLMError, VLMHTTPError, VLMSpecError, VLMTimeout
+from zsip.vlm.base import ImagePart, JsonSchema, Message, ProviderReply, exception_chain_names, split_system
+from zsip.vlm.errors import VLMError
+from zsip.vlm.hosted import HostedVLM, connection_error, http_error, timeout_error
 from zsip.vlm.retry import parse_retry_after
 from zsip.vlm.usage import Usage, gemini_image_tokens
 
@@ -44,42 +34,15 @@ def _genai() -> tuple[Any, Any, Any]:
     return genai, types, errors
 
 
-class GeminiVLM(BaseVLM):
+class GeminiVLM(HostedVLM):
     """Gemini models through ``google.genai``."""
 
     provider = "gemini"
-    supports_json_schema = True
+    sdk_module = "google.genai"
+    key_env = "GEMINI_API_KEY"
+    key_alternatives = ("GOOGLE_API_KEY",)
     secret_envs = ("GEMINI_API_KEY", "GOOGLE_API_KEY")
-
-    def __init__(
-        self,
-        model: str,
-        settings: VLMSettings | None = None,
-        *,
-        base_url: str | None = None,
-        api_key_env: str = "GEMINI_API_KEY",
-        structured: bool = True,
-        spec: str | None = None,
-        **kwargs: Any,
-    ):
-        super().__init__(model, settings, spec=spec, **kwargs)
-        self.api_key_env = api_key_env
-        check_base_url(base_url, key_env=api_key_env, provider=self.provider)
-        self.base_url = base_url
-        self.supports_json_schema = bool(structured)
-        require("google.genai")
-        self._key()
-        self._sdk = self._make_sdk()
-
-    @classmethod
-    def from_spec(cls, arg: str, **settings: Any) -> GeminiVLM:
-        if not arg.strip():
-            raise VLMSpecError("gemini needs a model name: gemini:MODEL, e.g. gemini:gemini-2.0-flash")
-        return cls(arg.strip(), **settings)
-
-    def _key(self) -> str:
-        alts = ("GOOGLE_API_KEY",) if self.api_key_env == "GEMINI_API_KEY" else ()
-        return api_key_from_env(self.api_key_env, *alts, provider=self.provider)
+    spec_needs = "a model name: gemini:MODEL, e.g. gemini:gemini-2.0-flash"
 
     def _make_sdk(self) -> Any:
         genai, types, _ = _genai()
@@ -95,18 +58,13 @@ class GeminiVLM(BaseVLM):
 
     def _contents(self, messages: Sequence[Message]) -> tuple[str | None, list[Any]]:
         _, types, _ = _genai()
-        system = "\n\n".join(m.text for m in messages if m.role == "system") or None
+        system, turns = split_system(messages)
         contents: list[Any] = []
-        for m in messages:
-            if m.role == "system":
-                continue
-            parts = []
-            for p in m.parts:
-                if isinstance(p, TextPart):
-                    if p.text:
-                        parts.append(types.Part(text=p.text))
-                elif isinstance(p, ImagePart):
-                    parts.append(types.Part.from_bytes(data=p.data, mime_type=p.mime))
+        for m in turns:
+            parts = m.map_parts(
+                text=lambda p: types.Part(text=p.text) if p.text else None,
+                image=lambda p: types.Part.from_bytes(data=p.data, mime_type=p.mime),
+            )
             if parts:
                 contents.append(types.Content(role="model" if m.role == "assistant" else "user", parts=parts))
         return system, contents
@@ -115,7 +73,7 @@ class GeminiVLM(BaseVLM):
         self, messages: Sequence[Message], *, json_schema: JsonSchema | None, temperature: float | None, max_tokens: int,
         question: Any = None,
     ) -> ProviderReply:
-        _, types, genai_errors = _genai()
+        _, types, _ = _genai()
         system, contents = self._contents(messages)
         cfg: dict[str, Any] = {"max_output_tokens": max_tokens}
         if system:
@@ -127,28 +85,9 @@ class GeminiVLM(BaseVLM):
         if json_schema is not None:
             cfg["response_mime_type"] = "application/json"
             cfg["response_json_schema"] = json_schema.schema
-        try:
-            resp = self.sdk.models.generate_content(
-                model=self.model, contents=contents, config=types.GenerateContentConfig(**cfg)
-            )
-        except genai_errors.APIError as exc:
-            status = int(exc.code or 0)
-            headers = getattr(getattr(exc, "response", None), "headers", None)
-            raise VLMHTTPError(
-                f"{self.provider}: HTTP {status} from the server: {exc.message or exc.status}"
-                + (f" (check {self.api_key_env})" if status in (401, 403) else ""),
-                status=status, retry_after=parse_retry_after(headers), body=str(exc.details)[:2000],
-                provider=self.provider,
-            ) from exc
-        except Exception as exc:
-            names = exception_chain_names(exc)
-            if names & _TIMEOUT_NAMES:
-                raise VLMTimeout(f"{self.provider}: no reply within {self.settings.timeout_s:g} s", provider=self.provider) from exc
-            if names & _CONNECT_NAMES:
-                raise VLMConnectionError(
-                    f"{self.provider}: cannot reach the server ({type(exc).__name__}: {exc})", provider=self.provider
-                ) from exc
-            raise
+        resp = self._request(
+            self.sdk.models.generate_content, model=self.model, contents=contents, config=types.GenerateContentConfig(**cfg)
+        )
         text = ""
         cands = resp.candidates or []
         if cands and cands[0].content and cands[0].content.parts:
@@ -165,9 +104,15 @@ class GeminiVLM(BaseVLM):
             model=getattr(resp, "model_version", None) or self.model,
         )
 
-    def close(self) -> None:
-        if self._sdk is not None:
-            close = getattr(self._sdk, "close", None)
-            if close is not None:
-                close()
-            self._sdk = None
+    def _translate_error(self, exc: Exception) -> VLMError | None:
+        _, _, genai_errors = _genai()
+        if isinstance(exc, genai_errors.APIError):
+            headers = getattr(getattr(exc, "response", None), "headers", None)
+            return http_error(self.provider, int(exc.code or 0), exc.message or exc.status, key_hint=self.api_key_env,
+                              retry_after=parse_retry_after(headers), body=str(exc.details)[:2000])
+        names = exception_chain_names(exc)
+        if names & _TIMEOUT_NAMES:
+            return timeout_error(self.provider, self.settings.timeout_s)
+        if names & _CONNECT_NAMES:
+            return connection_error(self.provider, exc)
+        return None

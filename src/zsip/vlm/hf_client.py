@@ -24,8 +24,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from zsip.extras import require
-from zsip.vlm.base import BaseVLM, ImagePart, JsonSchema, Message, ProviderReply, TextPart, VLMSettings
-from zsip.vlm.errors import VLMError, VLMSpecError
+from zsip.vlm.base import BaseVLM, ImagePart, JsonSchema, Message, ProviderReply, VLMSettings
+from zsip.vlm.errors import VLMError
 from zsip.vlm.usage import Usage
 
 log = logging.getLogger(__name__)
@@ -37,6 +37,7 @@ class HFVLM(BaseVLM):
     provider = "hf"
     supports_json_schema = False
     free = True
+    spec_needs = "a local folder or a hub id: hf:PATH_OR_ID, e.g. hf:HuggingFaceTB/SmolVLM-256M-Instruct"
 
     def __init__(
         self,
@@ -74,12 +75,6 @@ class HFVLM(BaseVLM):
         self.net.eval()
         self._image_token_id = self._find_image_token_id()
 
-    @classmethod
-    def from_spec(cls, arg: str, **settings: Any) -> HFVLM:
-        if not arg.strip():
-            raise VLMSpecError("hf needs a local folder or a hub id: hf:PATH_OR_ID, e.g. hf:HuggingFaceTB/SmolVLM-256M-Instruct")
-        return cls(arg.strip(), **settings)
-
     def _find_image_token_id(self) -> int | None:
         for src in (self.net.config, self.processor):
             for attr in ("image_token_id", "image_token_index"):
@@ -93,17 +88,11 @@ class HFVLM(BaseVLM):
         return getattr(self.processor, "tokenizer", self.processor)
 
     def _prompt(self, messages: Sequence[Message]) -> tuple[str, list[Any]]:
-        chat: list[dict[str, Any]] = []
-        images: list[Any] = []
-        for m in messages:
-            content: list[dict[str, Any]] = []
-            for p in m.parts:
-                if isinstance(p, TextPart):
-                    content.append({"type": "text", "text": p.text})
-                elif isinstance(p, ImagePart):
-                    content.append({"type": "image"})
-                    images.append(p.to_pil())
-            chat.append({"role": m.role, "content": content})
+        def content(m: Message) -> list[dict[str, Any]]:
+            return m.map_parts(text=lambda p: {"type": "text", "text": p.text}, image=lambda p: {"type": "image"})
+
+        chat = [{"role": m.role, "content": content(m)} for m in messages]
+        images = [p.to_pil() for m in messages for p in m.images]  # in message order, one per {"type": "image"}
         kwargs: dict[str, Any] = {"add_generation_prompt": True, "tokenize": False}
         if self.chat_template is not None:
             kwargs["chat_template"] = self.chat_template

@@ -29,19 +29,9 @@ from collections.abc import Sequence
 from typing import Any
 
 from zsip.extras import require
-from zsip.vlm.base import (
-    BaseVLM,
-    ImagePart,
-    JsonSchema,
-    Message,
-    ProviderReply,
-    TextPart,
-    VLMSettings,
-    api_key_from_env,
-    check_base_url,
-)
-from zsip.vlm.errors import VLMConnectionError, VLMError, VLMHTTPError, VLMSpecError, VLMTimeout
-from zsip.vlm.retry import parse_retry_after
+from zsip.vlm.base import ImagePart, JsonSchema, Message, ProviderReply, VLMSettings
+from zsip.vlm.errors import VLMError, VLMSpecError
+from zsip.vlm.hosted import HostedVLM, translate_sdk_error  # noqa: F401  (translate_sdk_error: its home before hosted.py)
 from zsip.vlm.usage import Usage
 
 STRUCTURED_MODES = ("json_schema", "guided_json", "json_object", "none")
@@ -54,91 +44,51 @@ def to_openai_messages(messages: Sequence[Message]) -> list[dict[str, Any]]:
         if m.role != "user" and not m.images:
             out.append({"role": m.role, "content": m.text})
             continue
-        content: list[dict[str, Any]] = []
-        for p in m.parts:
-            if isinstance(p, TextPart):
-                content.append({"type": "text", "text": p.text})
-            elif isinstance(p, ImagePart):
-                url: dict[str, Any] = {"url": p.data_url}
-                if p.detail != "auto":
-                    url["detail"] = p.detail
-                content.append({"type": "image_url", "image_url": url})
+        content = m.map_parts(
+            text=lambda p: {"type": "text", "text": p.text},
+            image=lambda p: {"type": "image_url", "image_url": _image_url(p)},
+        )
         out.append({"role": m.role, "content": content})
     return out
 
 
-def _schema_name(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_-]", "_", name)[:64] or "reply"
+def _image_url(p: ImagePart) -> dict[str, Any]:
+    url: dict[str, Any] = {"url": p.data_url}
+    if p.detail != "auto":
+        url["detail"] = p.detail
+    return url
 
 
-def translate_sdk_error(exc: BaseException, sdk: Any, *, provider: str, timeout_s: float, key_hint: str = "") -> VLMError | None:
-    """An ``openai``/``anthropic`` SDK exception as our typed error (both SDKs share the class names)."""
-    if isinstance(exc, sdk.APITimeoutError):
-        return VLMTimeout(f"{provider}: no reply within {timeout_s:g} s", provider=provider)
-    if isinstance(exc, sdk.APIConnectionError):
-        return VLMConnectionError(f"{provider}: cannot reach the server ({type(exc).__name__}: {exc})", provider=provider)
-    if isinstance(exc, sdk.APIStatusError):
-        status = int(exc.status_code)
-        try:
-            body = exc.response.text[:2000]
-        except (AttributeError, RuntimeError, UnicodeDecodeError):  # a streamed or closed body
-            body = None
-        hint = f" (check {key_hint})" if status in (401, 403) and key_hint else ""
-        return VLMHTTPError(
-            f"{provider}: HTTP {status} from the server: {getattr(exc, 'message', exc)}{hint}",
-            status=status,
-            retry_after=parse_retry_after(exc.response.headers),
-            body=body,
-            provider=provider,
-        )
-    return None
-
-
-class OpenAIVLM(BaseVLM):
+class OpenAIVLM(HostedVLM):
     """``openai:MODEL`` through the ``openai`` SDK."""
 
     provider = "openai"
+    sdk_module = "openai"
     key_env = "OPENAI_API_KEY"
     key_required = True
     max_tokens_param = "max_completion_tokens"
+    spec_needs = "a model name: openai:MODEL, e.g. openai:gpt-4o"
 
     def __init__(
-        self,
-        model: str,
-        settings: VLMSettings | None = None,
-        *,
-        base_url: str | None = None,
-        api_key_env: str | None = None,
-        structured: str = "json_schema",
-        extra_body: dict[str, Any] | None = None,
-        spec: str | None = None,
-        **kwargs: Any,
+        self, model: str, settings: VLMSettings | None = None, *, structured: str = "json_schema",
+        extra_body: dict[str, Any] | None = None, **kwargs: Any,
     ):
-        super().__init__(model, settings, spec=spec, **kwargs)
+        """``base_url``, ``api_key_env`` and ``spec`` as for every :class:`~zsip.vlm.hosted.HostedVLM`."""
+        self.extra_body = dict(extra_body or {})
+        super().__init__(model, settings, structured=structured, **kwargs)
+
+    def _set_structured(self, structured: str) -> None:
         if structured not in STRUCTURED_MODES:
             raise VLMError(f"unknown structured mode {structured!r}; accepted: {', '.join(STRUCTURED_MODES)}")
-        self.api_key_env = api_key_env or self.key_env
-        check_base_url(base_url, key_env=self.api_key_env, provider=self.provider)
-        self.base_url = base_url
         self.structured = structured
         self.supports_json_schema = structured != "none"
-        self.extra_body = dict(extra_body or {})
-        require("openai")
-        self._key()  # fail now, naming the variable, rather than at the first call
-        self._sdk = self._make_sdk()
-
-    @classmethod
-    def from_spec(cls, arg: str, **settings: Any) -> OpenAIVLM:
-        if not arg.strip():
-            raise VLMSpecError("openai needs a model name: openai:MODEL, e.g. openai:gpt-4o")
-        return cls(arg.strip(), **settings)
 
     def _key(self) -> str:
-        if self.key_required:
-            return api_key_from_env(self.api_key_env, provider=self.provider)
         try:
-            return api_key_from_env(self.api_key_env, provider=self.provider)
+            return super()._key()
         except VLMError:
+            if self.key_required:
+                raise
             return "EMPTY"
 
     def _make_sdk(self) -> Any:
@@ -151,7 +101,6 @@ class OpenAIVLM(BaseVLM):
         self, messages: Sequence[Message], *, json_schema: JsonSchema | None, temperature: float | None, max_tokens: int,
         question: Any = None,
     ) -> ProviderReply:
-        openai = require("openai")
         kwargs: dict[str, Any] = {
             "model": self.model,
             "messages": to_openai_messages(messages),
@@ -166,7 +115,7 @@ class OpenAIVLM(BaseVLM):
             if self.structured == "json_schema":
                 kwargs["response_format"] = {
                     "type": "json_schema",
-                    "json_schema": {"name": _schema_name(json_schema.name), "schema": json_schema.schema, "strict": False},
+                    "json_schema": {"name": json_schema.safe_name, "schema": json_schema.schema, "strict": False},
                 }
             elif self.structured == "guided_json":
                 extra["guided_json"] = json_schema.schema
@@ -174,15 +123,7 @@ class OpenAIVLM(BaseVLM):
                 kwargs["response_format"] = {"type": "json_object"}
         if extra:
             kwargs["extra_body"] = extra
-        try:
-            completion = self.sdk.chat.completions.create(**kwargs)
-        except Exception as exc:
-            err = translate_sdk_error(
-                exc, openai, provider=self.provider, timeout_s=self.settings.timeout_s, key_hint=self.api_key_env
-            )
-            if err is None:
-                raise
-            raise err from exc
+        completion = self._request(self.sdk.chat.completions.create, **kwargs)
         if not completion.choices:
             raise VLMError(f"{self.provider}: the reply had no choices", provider=self.provider)
         msg = completion.choices[0].message
@@ -192,11 +133,6 @@ class OpenAIVLM(BaseVLM):
         if u is not None and (u.prompt_tokens or u.completion_tokens):
             usage = Usage(input_tokens=int(u.prompt_tokens or 0), output_tokens=int(u.completion_tokens or 0))
         return ProviderReply(text=text, usage=usage, raw=completion.model_dump(mode="json"), model=completion.model or self.model)
-
-    def close(self) -> None:
-        if self._sdk is not None:
-            self._sdk.close()
-            self._sdk = None
 
 
 _MODEL_AT_URL = re.compile(r"^(?P<model>.+?)@(?P<url>https?://\S+)$")

@@ -34,35 +34,21 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from zsip.vlm.base import (
-    VLM,
-    BaseVLM,
-    ImagePart,
-    JsonSchema,
-    Message,
-    ProviderReply,
-    TextPart,
-    VLMReply,
-    VLMSettings,
-    as_messages,
-)
-from zsip.vlm.errors import ReplayMiss, VLMError, VLMSpecError
+from zsip.vlm.base import VLM, BaseVLM, ImagePart, JsonSchema, Message, ProviderReply, Request, VLMReply, VLMSettings, as_messages
+from zsip.vlm.errors import ReplayMiss, VLMError
 
 log = logging.getLogger(__name__)
 CASSETTE_VERSION = 1
 
 
 def _canonical_messages(messages: Sequence[Message]) -> list[dict[str, Any]]:
-    out = []
-    for m in messages:
-        parts: list[dict[str, Any]] = []
-        for p in m.parts:
-            if isinstance(p, TextPart):
-                parts.append({"text": p.text})
-            elif isinstance(p, ImagePart):
-                parts.append({"image": p.sha256, "mime": p.mime, "size": [p.width, p.height], "detail": p.detail})
-        out.append({"role": m.role, "parts": parts})
-    return out
+    return [
+        {"role": m.role, "parts": m.map_parts(
+            text=lambda p: {"text": p.text},
+            image=lambda p: {"image": p.sha256, "mime": p.mime, "size": [p.width, p.height], "detail": p.detail},
+        )}
+        for m in messages
+    ]
 
 
 def request_keys(
@@ -118,15 +104,8 @@ class RecordingVLM:
     def encode_image(self, image: Any) -> ImagePart:
         return self.inner.encode_image(image)
 
-    def complete(
-        self,
-        messages: str | Message | Sequence[Message],
-        *,
-        json_schema: JsonSchema | None = None,
-        temperature: float | None = None,
-        max_tokens: int | None = None,
-        question: Any = None,
-    ) -> VLMReply:
+    def complete(self, messages: Request, *, json_schema: JsonSchema | None = None, temperature: float | None = None,
+                 max_tokens: int | None = None, question: Any = None) -> VLMReply:
         msgs = as_messages(messages)
         reply = self.inner.complete(msgs, json_schema=json_schema, temperature=temperature, max_tokens=max_tokens,
                                     question=question)
@@ -162,6 +141,7 @@ class ReplayVLM(BaseVLM):
 
     provider = "replay"
     free = True
+    spec_needs = "a cassette file: replay:FILE, e.g. replay:runs/ep1/vlm.jsonl"
 
     def __init__(self, path: str | Path, settings: VLMSettings | None = None, *, spec: str | None = None, **kwargs: Any):
         self.path = Path(path)
@@ -192,29 +172,17 @@ class ReplayVLM(BaseVLM):
         super().__init__(first_model or "replay", settings, spec=spec or f"replay:{self.path}", **kwargs)
         self.supports_json_schema = schema_seen
 
-    @classmethod
-    def from_spec(cls, arg: str, **settings: Any) -> ReplayVLM:
-        if not arg.strip():
-            raise VLMSpecError("replay needs a cassette file: replay:FILE, e.g. replay:runs/ep1/vlm.jsonl")
-        return cls(arg.strip(), **settings)
-
     def _send(self, messages, *, json_schema, temperature, max_tokens, question=None) -> ProviderReply:
-        """The recorded reply as a provider reply (replay serves whole replies in :meth:`complete`)."""
+        """The recorded reply as a provider reply (replay serves whole replies in :meth:`_complete`)."""
         reply = self.complete(messages, json_schema=json_schema, temperature=temperature, max_tokens=max_tokens)
         return ProviderReply(reply.text, reply.usage, reply.raw, reply.model)
 
-    def complete(
-        self,
-        messages: str | Message | Sequence[Message],
-        *,
-        json_schema: JsonSchema | None = None,
-        temperature: float | None = None,
-        max_tokens: int | None = None,
+    def _complete(
+        self, msgs: list[Message], *, json_schema: JsonSchema | None, temperature: float | None, max_tokens: int,
         question: Any = None,
     ) -> VLMReply:
-        msgs = as_messages(messages)
-        t, n = _effective(self, temperature, max_tokens)
-        key, ckey = request_keys(msgs, json_schema, t, n)
+        """The recorded reply, without retries or timing (the settings' temperature and token limit are filled in)."""
+        key, ckey = request_keys(msgs, json_schema, temperature, max_tokens)
         with self._lock:
             recs, slot = self._by_key.get(key), key
             if not recs:

@@ -39,11 +39,13 @@ from typing import Any, Generic, TypeVar
 
 from pydantic import AliasChoices, AliasPath, BaseModel, ValidationError
 
-from zsip.vlm.base import VLM, JsonSchema, Message, VLMReply, as_messages
+from zsip.vlm.base import VLM, JsonSchema, Message, Request, VLMReply, as_messages
 from zsip.vlm.errors import VLMParseError
 
 log = logging.getLogger(__name__)
 M = TypeVar("M", bound=BaseModel)
+#: field name -> the values offered for it (push lines ``"P3→D3"``, keypoints ``"P2"``, grid cells)
+ValidOptions = Mapping[str, Collection[str]]
 
 _THINK_BLOCK = re.compile(r"<(think|thinking|reasoning)>.*?</\1>", re.DOTALL | re.IGNORECASE)
 _THINK_CLOSE = re.compile(r"</(think|thinking|reasoning)>", re.IGNORECASE)
@@ -348,7 +350,7 @@ def _match_option(value: str, options: Sequence[str]) -> str | None:
     return None
 
 
-def check_options(value: M, valid_options: Mapping[str, Collection[str]] | None) -> tuple[M, list[str]]:
+def check_options(value: M, valid_options: ValidOptions | None) -> tuple[M, list[str]]:
     """Canonicalise fields named in ``valid_options`` to the offered spelling; errors for values not offered."""
     if not valid_options:
         return value, []
@@ -381,7 +383,7 @@ def check_options(value: M, valid_options: Mapping[str, Collection[str]] | None)
     return (value.model_copy(update=update) if update else value), []
 
 
-def schema_for(model: type[BaseModel], valid_options: Mapping[str, Collection[str]] | None = None) -> JsonSchema:
+def schema_for(model: type[BaseModel], valid_options: ValidOptions | None = None) -> JsonSchema:
     """The model's JSON schema, with the offered values as an ``enum`` on plain string fields."""
     schema = copy.deepcopy(model.model_json_schema())
     for name, offered in (valid_options or {}).items():
@@ -427,16 +429,8 @@ def _reask_text(model: type[BaseModel], errors: Sequence[str], native: bool) -> 
 
 
 def call_structured_result(
-    vlm: VLM,
-    messages: str | Message | Sequence[Message],
-    model: type[M],
-    *,
-    valid_options: Mapping[str, Collection[str]] | None = None,
-    max_reasks: int = 2,
-    native: bool = True,
-    temperature: float | None = None,
-    max_tokens: int | None = None,
-    question: Any = None,
+    vlm: VLM, messages: Request, model: type[M], *, valid_options: ValidOptions | None = None, max_reasks: int = 2,
+    native: bool = True, temperature: float | None = None, max_tokens: int | None = None, question: Any = None,
     check: Callable[[M], list[str]] | None = None,
 ) -> StructuredResult[M]:
     """Like :func:`call_structured`, returning the value together with the replies (``question`` goes to the VLM)."""
@@ -473,15 +467,8 @@ def call_structured_result(
 
 
 def call_structured(
-    vlm: VLM,
-    messages: str | Message | Sequence[Message],
-    model: type[M],
-    *,
-    valid_options: Mapping[str, Collection[str]] | None = None,
-    max_reasks: int = 2,
-    native: bool = True,
-    temperature: float | None = None,
-    max_tokens: int | None = None,
+    vlm: VLM, messages: Request, model: type[M], *, valid_options: ValidOptions | None = None, max_reasks: int = 2,
+    native: bool = True, temperature: float | None = None, max_tokens: int | None = None,
 ) -> M:
     """Ask ``vlm`` for an instance of ``model``; see the module docstring for how.
 

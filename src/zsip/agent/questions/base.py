@@ -32,6 +32,9 @@ from zsip.vlm.structured import StructuredResult, call_structured_result, schema
 
 A = TypeVar("A")
 
+JSON_NOTE = ("\n\nGive your reply as one JSON object that fits the schema sent with this request: its fields are "
+             "those of the output format above.")
+
 
 @dataclass(frozen=True)
 class Picture:
@@ -99,8 +102,13 @@ def jsonable(value: Any) -> Any:
     return str(value)
 
 
+@dataclass(frozen=True)
 class Question(ABC, Generic[A]):
-    """One decision put to a model. Subclasses are frozen dataclasses with ``system``, ``content`` and ``frame``."""
+    """One decision put to a model: the system prompt, the user content in order, the frame it was drawn on.
+
+    Subclasses are frozen dataclasses that add their options and set ``kind``
+    and ``reply_model``.
+    """
 
     kind: ClassVar[str]
     reply_model: ClassVar[type[BaseModel]]
@@ -135,14 +143,21 @@ class Question(ABC, Generic[A]):
         return [e for name, f in self.free_fields().items() for e in f.errors(name, getattr(reply, name, None))]
 
     def messages(self, vlm) -> list[Message]:
-        """The question as messages: the system prompt, then the content in order (images encoded by ``vlm``)."""
+        """The question as messages: the system prompt, then the content in order (images encoded by ``vlm``).
+
+        A provider that is sent the reply's JSON schema is told so, so that the
+        prompt's text format and the schema say the same thing.
+        """
+        system = self.system
+        if getattr(vlm, "supports_json_schema", False):
+            system += JSON_NOTE
         parts: list[Any] = []
         for p in self.content:
             if isinstance(p, Picture):
                 parts += [p.caption, vlm.encode_image(p.rgb)]
             else:
                 parts.append(p)
-        return [Message.system(self.system), Message.user(*parts)]
+        return [Message.system(system), Message.user(*parts)]
 
     def describe(self) -> dict[str, Any]:
         """``question.json`` for readers: kind, options with meanings, free fields, the reply's schema, captions."""
@@ -164,6 +179,7 @@ class Asked(Generic[A]):
     value: BaseModel
     replies: list[str]
     reasks: int
+    images_sent: int = 0  # images in every request made for it (re-asks resend them)
 
 
 def ask(vlm, question: Question[A], max_reasks: int = 2) -> Asked[A]:
@@ -171,7 +187,8 @@ def ask(vlm, question: Question[A], max_reasks: int = 2) -> Asked[A]:
     res: StructuredResult = call_structured_result(
         vlm, question.messages(vlm), question.reply_model, valid_options=question.valid_options(),
         check=question.check, max_reasks=max_reasks, question=question)
-    return Asked(question.resolve(res.value), res.value, [r.text for r in res.replies], res.reasks)
+    return Asked(question.resolve(res.value), res.value, [r.text for r in res.replies], res.reasks,
+                 len(question.pictures()) * len(res.replies))
 
 
 def dash_lines(reply: BaseModel) -> str:

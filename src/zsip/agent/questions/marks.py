@@ -13,8 +13,8 @@ from typing import ClassVar
 from pydantic import BaseModel, Field, field_validator
 
 from zsip.agent.questions.base import Option, Question
-from zsip.agent.questions.zsip import Decision
-from zsip.types import Frame, Lift, PickPlace, Push
+from zsip.agent.questions.zsip import Decision, LiftQuestion
+from zsip.types import PickPlace, Push
 
 
 def _tile(v):
@@ -54,9 +54,6 @@ class MokaPushQuestion(Question[Decision]):
 
     kind: ClassVar[str] = "moka-push"
     reply_model: ClassVar = MokaPushChoice
-    system: str
-    content: tuple
-    frame: Frame | None
     target: str | None
     tiles: tuple[Option, ...]
 
@@ -76,27 +73,15 @@ class MokaPushQuestion(Question[Decision]):
 
 
 @dataclass(frozen=True)
-class MokaLiftQuestion(Question[Decision]):
-    """A keypoint on the target (a :class:`~zsip.agent.questions.zsip.GraspAt`) to lift it at."""
+class MokaLiftQuestion(LiftQuestion):
+    """A keypoint on the target (a :class:`~zsip.agent.questions.zsip.GraspAt`) to lift it at, in MOKA's reply."""
 
     kind: ClassVar[str] = "moka-lift"
     reply_model: ClassVar = MokaLiftChoice
-    system: str
-    content: tuple
-    frame: Frame | None
-    target: str | None
-    keypoints: tuple[Option, ...]
-
-    def options(self):
-        return {"keypoint": self.keypoints}
-
-    def resolve(self, reply) -> Decision:
-        kp = self.option("keypoint", reply.keypoint)
-        return Decision(Lift(kp.meaning.point, kp.meaning.yaw, self.target), f"lift at {kp.id}", reply.model_dump())
 
 
 @dataclass(frozen=True)
-class MokaGraspQuestion(MokaLiftQuestion):
+class MokaGraspQuestion(LiftQuestion):
     """A keypoint and a place tile (its centre on the surface seen there)."""
 
     kind: ClassVar[str] = "moka-grasp"
@@ -140,9 +125,6 @@ class PivotQuestion(Question[list[int]]):
 
     kind: ClassVar[str] = "pivot"
     reply_model: ClassVar = PivotChoice
-    system: str
-    content: tuple
-    frame: Frame | None
     target: str | None
     stage: str
     candidates: tuple[Option, ...]
@@ -170,9 +152,6 @@ class ExampleQuestion(Question[int]):
 
     kind: ClassVar[str] = "example"
     reply_model: ClassVar = ExampleChoice
-    system: str
-    content: tuple
-    frame: Frame | None
     examples: tuple[Option, ...]
 
     def options(self):

@@ -38,12 +38,10 @@ class AnalyserQuestion(Question[AnalyserReply]):
 
     kind: ClassVar[str] = "analyser"
     reply_model: ClassVar = AnalyserReply
-    system: str
-    content: tuple
-    frame: Frame | None
     query: str
     actions: tuple[str, ...]
     cam2: Frame | None = None  # the held object's underside, when the last step lifted one
+    zoom: Frame | None = None  # the zoomed view of the region the last action uncovered, when there is one
 
     def options(self) -> dict[str, tuple[Option, ...]]:
         return {"action": tuple(Option(a, a, f"the {a} action") for a in self.actions)}
@@ -63,9 +61,6 @@ class PushQuestion(Question[Decision]):
 
     kind: ClassVar[str] = "push"
     reply_model: ClassVar = PushChoice
-    system: str
-    content: tuple
-    frame: Frame | None
     target: str | None
     lines: tuple[Option, ...]  # meaning: Push
 
@@ -85,9 +80,6 @@ class LiftQuestion(Question[Decision]):
 
     kind: ClassVar[str] = "lift"
     reply_model: ClassVar = LiftChoice
-    system: str
-    content: tuple
-    frame: Frame | None
     target: str | None
     keypoints: tuple[Option, ...]
 
@@ -141,9 +133,6 @@ class ObserveQuestion(Question[Decision]):
 
     kind: ClassVar[str] = "observe"
     reply_model: ClassVar = ObserveChoice
-    system: str
-    content: tuple
-    frame: Frame | None
     cube: ObserveCube
 
     def free_fields(self) -> dict[str, FreeField]:
@@ -160,7 +149,10 @@ class ObserveQuestion(Question[Decision]):
     def resolve(self, reply: ObserveChoice) -> Decision:
         c = reply
         detail = f"observe [{c.vertex_x:.1f}; {c.vertex_y:.1f}] layer {c.vertex_z} orient {c.orient_x}"
-        return Decision(MoveCamera(self.pose(c.vertex_x, c.vertex_y, c.vertex_z, c.orient_x)), detail, c.model_dump())
+        look = self.cube.look_at(CubeChoice(c.vertex_x, c.vertex_y, c.vertex_z, c.orient_x))
+        action = MoveCamera(self.pose(c.vertex_x, c.vertex_y, c.vertex_z, c.orient_x),
+                            look_at=tuple(float(v) for v in look))
+        return Decision(action, detail, c.model_dump())
 
 
 def push_options(lines, pushes: list[Push], image: int) -> tuple[Option, ...]:
