@@ -113,6 +113,8 @@ def run_cmd(
     oracle_noise: float = typer.Option(0.0, "--oracle-noise", help="probability the oracle picks a wrong option"),
     seed: int = typer.Option(0, "--seed", help="scene variation (a non-negative integer)"),
     max_steps: int = typer.Option(5, "--max-steps", help="iterations before giving up"),
+    judge: str | None = typer.Option(None, "--judge", help="a model judge beside the rule grader (any VLM string, "
+                                     "sent text only); its verdict decides, both are recorded"),
 ) -> None:
     """Run one episode and write DIR/episode.json, every image, prompt and reply, and DIR/report.html."""
     from zsip.baselines.methods import get_method
@@ -120,22 +122,50 @@ def run_cmd(
     get_method(method)
     if max_steps < 1:
         raise ZsipError(f"--max-steps must be at least 1, got {max_steps}")
-    episode, folder = _run_episode(task, seed, out, method, vlm, oracle_noise, max_steps)
+    episode, folder = _run_episode(task, seed, out, method, vlm, oracle_noise, max_steps, judge)
     m = episode.metrics
     typer.echo(f"{task} seed {seed} [{method}, vlm {episode.vlm}]: {episode.status}, success={episode.success}, "
                f"answer={episode.answer!r} (expected {episode.expected!r})")
+    typer.echo(f"  verdict {episode.verdict} by {episode.grader}: {episode.verdict_reason}")
     pe = f"{m['pe_m']:.3f} m" if m.get("pe_m") is not None else "n/a"
     typer.echo(f"  TL {m['tl_m']:.2f} m, PE {pe}, oracle hit {m['oracle_hit']}, {m['n_steps']} steps, "
                f"{m['vlm_calls']} VLM calls, {m['wall_s']:.1f} s")
     typer.echo(f"  wrote {folder / 'episode.json'} and {folder / 'report.html'}")
 
 
-def _run_episode(task, seed, out, method, vlm, oracle_noise, max_steps):
+def _run_episode(task, seed, out, method, vlm, oracle_noise, max_steps, judge=None):
     from zsip.eval.episode import EpisodeConfig, run_episode
 
     episode = run_episode(task, seed, out, EpisodeConfig(method=method, vlm=vlm, oracle_noise=oracle_noise,
-                                                         max_steps=max_steps))
+                                                         max_steps=max_steps, judge=judge))
     return episode, Path(out)
+
+
+@app.command("judge")
+def judge_cmd(
+    task: str = typer.Argument(..., help="task id, e.g. task1 (see `zsip tasks`)"),
+    answer: str = typer.Argument(..., help="the answer to grade, e.g. \"a box of paper clips\""),
+    seed: int = typer.Option(0, "--seed", help="the scene variation (the word printed, the language, ...)"),
+    as_json: bool = typer.Option(False, "--json", help="print the verdict as one JSON object"),
+    judge: str | None = typer.Option(None, "--judge", help="a model judge beside the rule grader (any VLM string)"),
+) -> None:
+    """The grader's verdict on one answer: correct, wrong or ambiguous, with the reason (no episode runs)."""
+    import json
+
+    from zsip.agent.judge import judge_answer, make_judge
+
+    judged = judge_answer(task, answer, seed, make_judge(judge) if judge else None)
+    v = judged.verdict
+    if as_json:
+        typer.echo(json.dumps({"task": task, "seed": seed, "answer": answer, "verdict": v.verdict, "grader": v.grader,
+                               "reason": v.reason, "verdicts": judged.verdicts, "judge_error": judged.judge_error}))
+        return
+    typer.echo(f"{v.verdict}: {v.reason} (grader {v.grader})")
+    for name, other in judged.verdicts.items():
+        if other["grader"] != v.grader:
+            typer.echo(f"  {name}: {other['verdict']}: {other['reason']}")
+    if judged.judge_error:
+        typer.echo(f"  the model judge failed ({judged.judge_error}); the rules decided")
 
 
 @app.command("bench")
@@ -149,8 +179,11 @@ def bench_cmd(
     trials: int = typer.Option(10, "--trials", help="seeds per task and method"),
     workers: int = typer.Option(0, "--workers", help="parallel episodes (0: one per CPU)"),
     executor: str = typer.Option("process", "--executor", help="process | ray"),
+    ray_address: str = typer.Option(None, "--ray-address", help="--executor ray on a cluster: the head's HOST:PORT "
+                                    "(default: RAY_ADDRESS; neither: a Ray on this machine with --workers CPUs)"),
     max_steps: int = typer.Option(5, "--max-steps"),
     oracle_noise: float = typer.Option(0.0, "--oracle-noise"),
+    judge: str | None = typer.Option(None, "--judge", help="a model judge beside the rule grader (any VLM string)"),
     no_episodes: bool = typer.Option(False, "--no-episodes", help="do not keep each episode's folder"),
 ) -> None:
     """Sweep tasks x methods x VLMs x trials; results appended as episodes end, a rerun resumes."""
@@ -166,7 +199,7 @@ def bench_cmd(
     cfg = BenchConfig(task_list, [m.strip() for m in methods.split(",") if m.strip()],
                       [v.strip() for v in vlm.split(",") if v.strip()], trials=trials,
                       workers=workers or max(1, os.cpu_count() or 1), executor=executor, max_steps=max_steps,
-                      oracle_noise=oracle_noise, save_episodes=not no_episodes)
+                      oracle_noise=oracle_noise, judge=judge, save_episodes=not no_episodes, ray_address=ray_address)
     bar = None
     won = {"ok": 0, "n": 0}
 

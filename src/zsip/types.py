@@ -290,3 +290,9 @@ class Episode:
     status: str = "running"
     steps: list[StepRecord] = field(default_factory=list)
     metrics: dict[str, Any] = field(default_factory=dict)
+    #: the verdict that decided ``success``: correct, wrong or ambiguous (ambiguous is not a success)
+    verdict: str | None = None
+    grader: str | None = None  # which grader decided: rules, state, or model:SPEC (``--judge``)
+    verdict_reason: str | None = None
+    #: every grader's verdict side by side (``rules`` or ``state``; ``model`` when a model judge ran)
+    verdicts: dict[str, Any] = field(default_factory=dict)

@@ -112,8 +112,9 @@ def test_goal_hidden_at_home_and_revealed_when_the_occluder_is_moved(tid, seed):
     else:  # Task II: in the image but in deep shadow
         assert start.brightness < task.goal.min_brightness
     task.reveal(scene)
-    after = goal_visibility(scene.world, task.goal)
-    assert after.visible, after
+    after = goal_visibility(scene.world, scene.goal)
+    # uncovered (solvable in principle); whether it is then legible is tests/tasks/test_visibility.py's question
+    assert after.there, after
 
 
 def test_task5_judges_the_left_right_order():

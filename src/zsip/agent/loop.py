@@ -163,8 +163,14 @@ class Agent:
 
     def _uncovered(self, planned: PlannedAction, result: MotionResult, before: Observation, after: Observation,
                    target: str | None):
-        """(words, box) of where the target was and is, after a push, grasp or lift that ran; else None."""
-        if not result.ok or planned.kind == "observe" or not target:
+        """(words, box) of where the target was and is, after a push, grasp or lift that ran; where the camera was
+        aimed (the image centre) after a camera move; else None."""
+        if not result.ok:
+            return None
+        if planned.kind == "observe":
+            h, w = after.cam1.rgb.shape[:2]
+            return "where the camera was aimed", (w / 3, h / 3, 2 * w / 3, 2 * h / 3)
+        if not target:
             return None
         box = union(target_box(self.segmenter, before.cam1, target), target_box(self.segmenter, after.cam1, target))
         return None if box is None else (f"where the {target} was", box)

@@ -36,7 +36,7 @@ from zsip.perception.keypoints import grasp_keypoints
 from zsip.perception.obstacles import listed_masks, obstacle_mask
 from zsip.perception.overlay import draw_keypoints, draw_pushlines
 from zsip.perception.segment import Segmenter
-from zsip.perception.to3d import UngraspableError, keypoint_grasps, push_to_3d
+from zsip.perception.to3d import UngraspableError, UnpushableError, keypoint_grasps, push_plans
 from zsip.perception.zoom import ZoomedView, region_box
 from zsip.types import Action, Frame, Observation
 
@@ -217,7 +217,14 @@ class PushHandler(QuestionHandler):
         eo = annotate(frame.rgb, "push", mask=mask, camera=frame.camera, depth=frame.depth,
                       both_directions=cfg.both_directions, push_m=cfg.push_m, clearance_m=cfg.clearance_m,
                       obstacles=others)
-        pushes = [push_to_3d(ln.start, ln.end, frame, mask, label) for ln in eo.pushlines]
+        try:  # only lines the pusher can start, P moved along its line where it could not come down (to3d)
+            planned = push_plans(eo.pushlines, frame, mask, label)
+        except UnpushableError as exc:
+            raise PolicyError(f"the {step.analysis.target_object} cannot be pushed: {exc}") from exc
+        if [ln for ln, _ in planned] != eo.pushlines:
+            eo.pushlines = [ln for ln, _ in planned]
+            eo.image = draw_pushlines(frame.rgb, eo.pushlines, mask)
+        pushes = [p for _, p in planned]
         view, small = step.zoomed(mask)
         drawn = [view.pushline(ln) for ln in eo.pushlines] if small else eo.pushlines
         image = draw_pushlines(view.frame.rgb, drawn, view.mask(mask)) if small else eo.image

@@ -22,10 +22,11 @@ import time
 
 from zsip.baselines.methods import Method, register_method
 from zsip.robot.base import MotionResult
+from zsip.perception.zoom import region_box, union, zoom
 from zsip.robot.mujoco_robot import MujocoRobot
 from zsip.tasks.base import Scene, resolve
 from zsip.tasks.visibility import Visibility, goal_visibility
-from zsip.types import EpisodeOutcome, Frame, StepRecord
+from zsip.types import EpisodeOutcome, Frame, Observation, StepRecord
 
 register_method(Method("expert", "the task's annotation executed by the robot, no VLM (the upper bound)",
                        uses_vlm=False))
@@ -40,6 +41,7 @@ def run_expert(scene: Scene, robot: MujocoRobot | None = None, save_frame=None, 
     robot = robot or MujocoRobot(scene.world)
     steps = scene.annotation.steps
     records: list[StepRecord] = []
+    start = robot.observe().cam1  # where the objects it moves were: the region its zoomed view shows
     last_end, cam2, status = None, None, "resolved"
     for t, step in enumerate(steps):
         rec, result = _run_step(scene, robot, t, step, save_frame)
@@ -55,7 +57,7 @@ def run_expert(scene: Scene, robot: MujocoRobot | None = None, save_frame=None, 
             robot.home()
     if status == "resolved" and steps[-1].kind != "observe":
         robot.home()
-    done, vis = _verdict(scene, robot.observe().cam1, cam2)
+    done, vis = _verdict(scene, robot.observe(detail=True), cam2, start)
     if status == "resolved" and not done:
         status = "goal_not_visible"
     answer = ("done" if scene.task.judged_on == "state" else scene.task.expected_text(scene)) if done else None
@@ -77,12 +79,23 @@ def _run_step(scene: Scene, robot: MujocoRobot, t: int, step, save_frame) -> tup
     return rec, result
 
 
-def _verdict(scene: Scene, cam1: Frame, cam2: Frame | None) -> tuple[bool, Visibility | None]:
-    """Whether the expert reached its goal, and the visibility verdict it rests on (None for a state task)."""
+def _verdict(scene: Scene, obs: Observation, cam2: Frame | None, start: Frame) -> tuple[bool, Visibility | None]:
+    """Whether the expert reached its goal, and the visibility verdict it rests on (None for a state task).
+
+    cam1 is judged with the zoomed view a method's analyser gets after an
+    action (:mod:`zsip.agent.loop`): the native image around where the moved
+    objects were and are.
+    """
     task = scene.task
     if task.judged_on == "state":
         return bool(scene.evaluate(None)), None
-    frame = cam1 if task.goal.camera == "cam1" else cam2
+    if task.goal.camera == "cam1":
+        moved = scene.annotation.moved
+        box = union(*(region_box(f.mask(n)) for f in (start, obs.cam1) for n in moved))
+        views = [zoom(obs.detail, obs.cam1, box)] if box is not None and obs.detail is not None else []
+        vis = goal_visibility(scene.world, scene.goal, obs.cam1, views=views)
+        return vis.visible, vis
+    frame = cam2
     if frame is None:  # nothing was ever held up to cam2
         return False, None
     vis = goal_visibility(scene.world, scene.goal, frame)  # a text goal with its words, for the OCR

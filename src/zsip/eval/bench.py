@@ -7,7 +7,8 @@ already in it (one whose run crashed is tried again). An episode that raises
 is recorded with its error and the sweep goes on. Episodes run in a process
 pool by default (``workers`` processes, started with ``spawn`` so that no
 OpenGL state is shared), or as Ray tasks (``executor="ray"``, for a
-cluster) through the same function, so both give the same rows. A VLM
+cluster: :mod:`zsip.eval.ray_executor`) through the same function, so
+both give the same rows; each row also names its executor and node. A VLM
 answered by a person (``human``, :data:`SERIAL_PROVIDERS`) runs one episode
 at a time in this process (workers 1), so the page keeps one URL.
 """
@@ -17,6 +18,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import socket
 import traceback
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -61,7 +63,9 @@ class BenchConfig:
     executor: str = "process"
     max_steps: int = 5
     oracle_noise: float = 0.0
+    judge: str | None = None  # a model judge's VLM string beside the rule grader (zsip.agent.judge)
     save_episodes: bool = True  # each episode's folder (images, report) under OUT/episodes/
+    ray_address: str | None = None  # executor "ray": a cluster's HOST:PORT (None: RAY_ADDRESS, else a local Ray)
 
 
 def validate(cfg: BenchConfig) -> None:
@@ -81,6 +85,8 @@ def validate(cfg: BenchConfig) -> None:
         raise ZsipError(f"--workers must be at least 1, got {cfg.workers}")
     if cfg.executor not in EXECUTORS:
         raise ZsipError(f"unknown executor {cfg.executor!r}; executors: {', '.join(EXECUTORS)}")
+    if cfg.ray_address and cfg.executor != "ray":
+        raise ZsipError(f"--ray-address {cfg.ray_address} needs --executor ray")
 
 
 def jobs(cfg: BenchConfig) -> list[Job]:
@@ -106,7 +112,7 @@ def read_results(path: Path) -> list[dict]:
     return rows
 
 
-def run_job(job: Job, out: str, max_steps: int, oracle_noise: float, save: bool) -> dict:
+def run_job(job: Job, out: str, max_steps: int, oracle_noise: float, save: bool, judge: str | None = None) -> dict:
     """One episode as a results row; never raises (a crash becomes a row with ``error``)."""
     import zsip  # noqa: F401  (a spawned worker chooses the OpenGL back end first)
     from zsip.eval.episode import EpisodeConfig, run_episode
@@ -117,8 +123,9 @@ def run_job(job: Job, out: str, max_steps: int, oracle_noise: float, save: bool)
         vlm = "oracle" if job.vlm == "none" else job.vlm
         ep = run_episode(job.task, job.seed, folder, EpisodeConfig(
             method=job.method, vlm=vlm, oracle_noise=oracle_noise if vlm == "oracle" else 0.0,
-            max_steps=max_steps, animation_period_s=0.0))
+            max_steps=max_steps, animation_period_s=0.0, judge=judge))
         row.update(success=ep.success, status=ep.status, answer=ep.answer, expected=ep.expected,
+                   verdict=ep.verdict, grader=ep.grader, verdicts=ep.verdicts,
                    metrics=ep.metrics, episode=str(folder.relative_to(out)) if folder else None)
     except Exception as exc:  # noqa: BLE001 - one broken episode must not stop the sweep
         row.update(success=False, status="crashed", error=f"{type(exc).__name__}: {exc}",
@@ -157,10 +164,10 @@ def run_bench(cfg: BenchConfig, out: Path, progress: Callable[[dict, int, int], 
     old = read_results(results)
     _end_torn_line(results)
     done = {(r["task"], r["method"], r["vlm"], r["seed"]) for r in old if not r.get("error")}
-    todo = [j for j in jobs(cfg) if j.key not in done]
+    todo = [j for j in dict.fromkeys(jobs(cfg)) if j.key not in done]  # a task or seed named twice runs once
     rows = [r for r in old if not r.get("error")]
     total = len(rows) + len(todo)
-    args = (str(out), cfg.max_steps, cfg.oracle_noise, cfg.save_episodes)
+    args = (str(out), cfg.max_steps, cfg.oracle_noise, cfg.save_episodes, cfg.judge)
     for row in _execute(todo, args, cfg):
         _append(results, row)
         rows.append(row)
@@ -172,9 +179,17 @@ def run_bench(cfg: BenchConfig, out: Path, progress: Callable[[dict, int, int], 
 def _execute(todo: list[Job], args: tuple, cfg: BenchConfig) -> Iterable[dict]:
     if not todo:
         return
-    if cfg.executor == "ray":
-        yield from _execute_ray(todo, args, cfg)
+    if cfg.executor == "ray":  # rows carry node (Ray node id), host, attempt and executor
+        from zsip.eval.ray_executor import execute_ray
+
+        yield from execute_ray(todo, args, cfg)
         return
+    host = socket.gethostname()
+    for row in _execute_process(todo, args, cfg):
+        yield row | {"node": host, "host": host, "executor": "process"}
+
+
+def _execute_process(todo: list[Job], args: tuple, cfg: BenchConfig) -> Iterable[dict]:
     if cfg.workers == 1:
         for job in todo:
             yield run_job(job, *args)
@@ -183,24 +198,3 @@ def _execute(todo: list[Job], args: tuple, cfg: BenchConfig) -> Iterable[dict]:
         futures = [pool.submit(run_job, job, *args) for job in todo]
         for fut in as_completed(futures):
             yield fut.result()
-
-
-def _execute_ray(todo: list[Job], args: tuple, cfg: BenchConfig) -> Iterable[dict]:
-    from zsip.extras import require
-
-    ray = require("ray")
-    started = False
-    if not ray.is_initialized():
-        address = os.environ.get("RAY_ADDRESS")
-        ray.init(address=address, num_cpus=None if address else cfg.workers, include_dashboard=False,
-                 log_to_driver=False)
-        started = True
-    try:
-        remote = ray.remote(num_cpus=1)(run_job)
-        pending = [remote.remote(job, *args) for job in todo]
-        while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(ready[0])
-    finally:
-        if started:
-            ray.shutdown()

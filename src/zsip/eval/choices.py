@@ -252,7 +252,17 @@ class _Bench:
         if still and not camera_moved:
             return self.goal_at_start
         frame = self.world.render("cam1", depth=False)
-        return bool(goal_visibility(self.world, goal, frame).visible)
+        vis = goal_visibility(self.world, goal, frame)
+        if vis.visible or not getattr(vis, "there", False) or camera_moved or not rec.object:
+            return bool(vis.visible)
+        # there but too small: judged with the zoomed view the analyser gets after an action, as the expert is
+        # (baselines.expert._verdict): the native image around where the target was and is
+        from zsip.perception.zoom import region_box, union, zoom
+
+        detail = self.world.render("cam1", scale=self.world.config.detail_scale)
+        box = union(region_box(self.obs.cam1.mask(rec.object)), region_box(frame.mask(rec.object)))
+        views = [zoom(detail, frame, box)] if box is not None else []
+        return bool(goal_visibility(self.world, goal, frame, views=views).visible)
 
     def _succeeded(self, action, result, rec: ChoiceRecord) -> bool:
         from zsip.sim.world import CAM2_HOLD_POINT

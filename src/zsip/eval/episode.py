@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from zsip.agent.judge import answer_matches
+from zsip.agent.judge import judge_episode, make_judge
 from zsip.agent.loop import Agent, AgentConfig
 from zsip.baselines.expert import run_expert
 from zsip.baselines.methods import get_method
@@ -36,6 +36,7 @@ class EpisodeConfig:
     method: str = "zsip"
     vlm: str = "oracle"
     oracle_noise: float = 0.0
+    judge: str | None = None  # a model judge's VLM string (text only); None: the rule grader alone
     max_steps: int = 5
     animation_period_s: float = 1.0  # simulated seconds between animation frames; 0 turns it off
     agent: AgentConfig | None = None
@@ -62,12 +63,11 @@ class Animation:
         return path
 
 
-def judge(scene: Scene, status: str, answer: str | None) -> bool:
+def judge(scene: Scene, status: str, answer: str | None, judge_vlm=None) -> bool:
     """A task judged on its state (Task V) by the world at the end (and the method must have said it is done);
-    the rest by the answer."""
-    if scene.task.judged_on == "state":
-        return status == "resolved" and bool(scene.evaluate(answer))
-    return status == "resolved" and answer_matches(scene.answer, answer)
+    the rest by the answer, with the rule grader (and the model judge ``judge_vlm`` when given:
+    :func:`zsip.agent.judge.judge_episode`)."""
+    return judge_episode(scene, status, answer, judge_vlm).success
 
 
 def run_episode(task: str, seed: int, out: Path | None, config: EpisodeConfig | None = None) -> Episode:
@@ -79,6 +79,7 @@ def run_episode(task: str, seed: int, out: Path | None, config: EpisodeConfig | 
     """
     cfg = config or EpisodeConfig()
     method = get_method(cfg.method)
+    judge_vlm = make_judge(cfg.judge) if cfg.judge else None  # a bad VLM string fails before the episode runs
     t0 = time.perf_counter()
     scene = build_scene(task, seed)
     writer = EpisodeWriter(out) if out is not None else None
@@ -100,7 +101,11 @@ def run_episode(task: str, seed: int, out: Path | None, config: EpisodeConfig | 
             save = writer.save_frame if writer else None
             outcome, usage = run_expert(scene, robot, save_frame=save, on_step=progress), (None, None)
         ep.status, ep.answer, ep.steps = outcome.status, outcome.answer, list(outcome.steps)
-        ep.success = judge(scene, outcome.status, outcome.answer)
+        judged = judge_episode(scene, outcome.status, outcome.answer, judge_vlm)
+        ep.success, ep.verdict, ep.grader = judged.success, judged.verdict.verdict, judged.verdict.grader
+        ep.verdict_reason, ep.verdicts = judged.verdict.reason, judged.verdicts
+        if judged.judge_error:
+            ep.verdicts["model_error"] = judged.judge_error
         ep.metrics = episode_metrics(scene, outcome, path_length_m=robot.path_length,
                                      wall_s=time.perf_counter() - t0, usage=usage[0], usage_before=usage[1])
         if writer:
@@ -127,7 +132,11 @@ def _run_agent(scene: Scene, robot: MujocoRobot, cfg: EpisodeConfig, method, wri
     def save(name: str, rgb: np.ndarray) -> str:
         return writer.save_rgb(name, rgb) if writer else ""
 
-    agent = Agent(robot, vlm, SimSegmenter.for_world(scene.world), agent_cfg, save_image=save, on_step=progress)
+    def step_done(rec: StepRecord) -> None:  # a reader (files:, human) sees how the episode goes
+        vlm.notify(f"{scene.task.id} seed {scene.seed}, step {rec.t}: {rec.outcome}")
+        progress(rec)
+
+    agent = Agent(robot, vlm, SimSegmenter.for_world(scene.world), agent_cfg, save_image=save, on_step=step_done)
     result = agent.run(scene.task.query)
     return result, (vlm.usage.totals(), usage0)
 

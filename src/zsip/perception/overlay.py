@@ -162,17 +162,26 @@ def plate(text: str, plate_style: PlateStyle, cap: int) -> np.ndarray:
     return out
 
 
-def paste(out: np.ndarray, patch: np.ndarray, x: int, y: int) -> None:
+@functools.lru_cache(maxsize=4096)
+def _blend_parts(text: str, plate_style: PlateStyle, cap: int) -> tuple[np.ndarray, np.ndarray]:
+    """The plate premultiplied by its alpha (+0.5 for rounding) and one minus its alpha, as float32."""
+    patch = plate(text, plate_style, cap)
+    a = patch[..., 3:4].astype(np.float32) / 255.0
+    return patch[..., :3] * a + 0.5, 1.0 - a
+
+
+def paste(out: np.ndarray, patch: np.ndarray, x: int, y: int, parts=None) -> None:
     """Alpha-blend an RGBA ``patch`` onto ``out`` (H x W x 3, in place) with its top-left at (x, y)."""
     h, w = patch.shape[:2]
     H, W = out.shape[:2]
     x0, y0, x1, y1 = max(x, 0), max(y, 0), min(x + w, W), min(y + h, H)
     if x1 <= x0 or y1 <= y0:
         return
-    p = patch[y0 - y:y1 - y, x0 - x:x1 - x]
-    a = p[..., 3:4].astype(np.float32) / 255.0
-    region = out[y0:y1, x0:x1].astype(np.float32)
-    out[y0:y1, x0:x1] = (p[..., :3] * a + region * (1.0 - a) + 0.5).astype(np.uint8)
+    if parts is None:
+        a = patch[..., 3:4].astype(np.float32) / 255.0
+        parts = (patch[..., :3] * a + 0.5, 1.0 - a)
+    pre, inv = parts[0][y0 - y:y1 - y, x0 - x:x1 - x], parts[1][y0 - y:y1 - y, x0 - x:x1 - x]
+    out[y0:y1, x0:x1] = (out[y0:y1, x0:x1] * inv + pre).astype(np.uint8)
 
 
 # ------------------------------------------------------------------ what was drawn
@@ -274,10 +283,8 @@ def _integral(a: np.ndarray) -> np.ndarray:
 def _box_sum(ii: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     """Sum of the raster under each (x0, y0, x1, y1) integer box (clipped to the image)."""
     H, W = ii.shape[0] - 1, ii.shape[1] - 1
-    x0 = np.clip(boxes[:, 0], 0, W)
-    y0 = np.clip(boxes[:, 1], 0, H)
-    x1 = np.clip(boxes[:, 2], 0, W)
-    y1 = np.clip(boxes[:, 3], 0, H)
+    b = np.minimum(np.maximum(boxes, 0), [W, H, W, H])
+    x0, y0, x1, y1 = b[:, 0], b[:, 1], b[:, 2], b[:, 3]
     return ii[y1, x1] - ii[y0, x1] - ii[y1, x0] + ii[y0, x0]
 
 
@@ -294,6 +301,16 @@ def _segments_hit(p: np.ndarray, q: np.ndarray, boxes: np.ndarray) -> np.ndarray
     """K x M: whether segment p[k] -> q[k] passes through box m (slab test)."""
     if len(boxes) == 0 or len(p) == 0:
         return np.zeros((len(p), len(boxes)), bool)
+    lo_all, hi_all = np.minimum(p, q).min(axis=0), np.maximum(p, q).max(axis=0)
+    near = (boxes[:, 0] <= hi_all[0]) & (boxes[:, 2] >= lo_all[0]) & (boxes[:, 1] <= hi_all[1]) & (boxes[:, 3] >= lo_all[1])
+    out = np.zeros((len(p), len(boxes)), bool)
+    if not near.any():
+        return out
+    out[:, near] = _slab(p, q, boxes[near])
+    return out
+
+
+def _slab(p: np.ndarray, q: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     d = (q - p)[:, None, :]
     o = p[:, None, :]
     lo, hi = boxes[None, :, :2], boxes[None, :, 2:]
@@ -366,51 +383,76 @@ class _Placement:
 
     def static(self, req: LabelRequest, boxes: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(valid, cost) of each candidate against everything but the other labels."""
-        valid = (boxes[:, 0] >= 0) & (boxes[:, 1] >= 0) & (boxes[:, 2] <= self.w) & (boxes[:, 3] <= self.h)
-        if req.region is not None:
-            rx0, ry0, rx1, ry1 = req.region
-            valid &= (boxes[:, 0] >= rx0) & (boxes[:, 1] >= ry0) & (boxes[:, 2] <= rx1 + 0.5) & (boxes[:, 3] <= ry1 + 0.5)
-        ib = boxes.astype(np.int64)
+        (v,), (c,) = self.static_many([req], [boxes], [dirs])
+        return v, c
+
+    def static_many(self, reqs: list[LabelRequest], boxes_list, dirs_list):
+        """:meth:`static` of many requests in one vectorised pass: lists of (valid, cost), one per request."""
+        counts = [len(b) for b in boxes_list]
+        if not sum(counts):
+            return [np.zeros(0, bool) for _ in reqs], [np.zeros(0) for _ in reqs]
+        boxes, dirs = np.vstack(boxes_list), np.vstack(dirs_list)
+        own = np.repeat(np.arange(len(reqs)), counts)
+
+        def per(values, dtype=float):
+            return np.asarray(values, dtype)[own]
+
+        has_region = per([r.region is not None for r in reqs], bool)
+        region = per([r.region if r.region is not None else (0, 0, 0, 0) for r in reqs]).reshape(-1, 4)
+        mark = per([r.mark for r in reqs]).reshape(-1, 2)
+        mark_r = per([r.mark_r for r in reqs])
+        pref = []
+        for r in reqs:
+            n = math.hypot(*r.prefer) if r.prefer is not None else 0.0
+            pref.append((r.prefer[0] / n, r.prefer[1] / n) if n > 1e-9 else (0.0, 0.0))
+        pref = per(pref).reshape(-1, 2)
+        weight = per([r.prefer_weight if r.prefer is not None else 0.0 for r in reqs])
+        cos_min = per([math.cos(math.radians(r.max_turn_deg)) - 1e-6 if r.prefer is not None and r.max_turn_deg < 180
+                       else -2.0 for r in reqs])
+        leader_cost = per([0.0 if r.optional else 0.6 * self.cap for r in reqs])
+
+        x0, y0, x1, y1 = boxes[:, 0], boxes[:, 1], boxes[:, 2], boxes[:, 3]
+        valid = (x0 >= 0) & (y0 >= 0) & (x1 <= self.w) & (y1 <= self.h)
+        valid &= ~has_region | ((x0 >= region[:, 0]) & (y0 >= region[:, 1]) & (x1 <= region[:, 2] + 0.5)
+                                & (y1 <= region[:, 3] + 0.5))
         valid &= ~_overlaps(boxes, self.marks, 1.0).any(axis=1)
         valid &= ~_overlaps(boxes, self.fixed, self.pad).any(axis=1)
+        ib = boxes.astype(np.int64)
         if self.edge_ii is not None:
             valid &= _box_sum(self.edge_ii, ib) == 0
-        area = np.maximum((boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1]), 1.0)
-        mx, my = req.mark
-        if req.region is not None:  # inside its tile: the nearer the tile's top-left corner the better
-            cost = 0.2 * np.hypot(boxes[:, 0] - req.region[0], boxes[:, 1] - req.region[1])
-        else:
-            dx = np.maximum.reduce([boxes[:, 0] - mx, np.zeros(len(boxes)), mx - boxes[:, 2]])
-            dy = np.maximum.reduce([boxes[:, 1] - my, np.zeros(len(boxes)), my - boxes[:, 3]])
-            dist = np.hypot(dx, dy)
-            cost = dist.copy()
-            if req.prefer is not None:
-                px, py = req.prefer
-                n = math.hypot(px, py)
-                if n > 1e-9:  # the side of the label the mark touches (a corner counts as its diagonal)
-                    cos = (dirs[:, 0] * px + dirs[:, 1] * py) / n
-                    cost += req.prefer_weight * 0.75 * self.cap * (1.0 - cos)
-                    if req.max_turn_deg < 180.0:
-                        valid &= cos >= math.cos(math.radians(req.max_turn_deg)) - 1e-6
-            if not req.optional:  # an optional label never gets a leader: it stays beside its mark or is left out
-                cost += np.where(dist > req.mark_r + self.gap + 0.45 * self.cap, 0.6 * self.cap, 0.0)
+        cos = (dirs * pref).sum(axis=1)  # the side of the label the mark touches (a corner: its diagonal)
+        valid &= cos >= cos_min
+        area = np.maximum((x1 - x0) * (y1 - y0), 1.0)
+        dx = np.maximum(np.maximum(x0 - mark[:, 0], mark[:, 0] - x1), 0.0)
+        dy = np.maximum(np.maximum(y0 - mark[:, 1], mark[:, 1] - y1), 0.0)
+        dist = np.hypot(dx, dy)
+        cost = dist + weight * 0.75 * self.cap * (1.0 - cos)
+        cost += np.where(dist > mark_r + self.gap + 0.45 * self.cap, leader_cost, 0.0)  # optional: never a leader
+        # inside its tile: the nearer the tile's top-left corner the better
+        cost = np.where(has_region, 0.2 * np.hypot(x0 - region[:, 0], y0 - region[:, 1]), cost)
         if self.cover_ii is not None:
             cost += 3.0 * self.cap * _box_sum(self.cover_ii, ib) / area
         if self.strokes_ii is not None:
             cost += 1.0 * self.cap * _box_sum(self.strokes_ii, ib) / area
-        return valid, cost
+        cuts = np.cumsum(counts)[:-1]
+        return np.split(valid, cuts), np.split(cost, cuts)
 
-    def leader_ends(self, req: LabelRequest, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(needs a leader, its start on the mark's rim, its end on the box) for each candidate."""
+    def leader_ends(self, req: LabelRequest, boxes: np.ndarray):
+        """(a leader is drawn, it is long enough to cross things, its start on the mark's rim, its end on the box)
+        for each candidate; a ``tick`` is a leader too short to cross anything."""
         m = np.asarray(req.mark, float)
-        end = np.column_stack([np.clip(m[0], boxes[:, 0], boxes[:, 2]), np.clip(m[1], boxes[:, 1], boxes[:, 3])])
+        end = np.column_stack([np.minimum(np.maximum(m[0], boxes[:, 0]), boxes[:, 2]),
+                               np.minimum(np.maximum(m[1], boxes[:, 1]), boxes[:, 3])])
         v = end - m
         dist = np.hypot(v[:, 0], v[:, 1])
-        need = (dist > req.mark_r + self.gap + 0.45 * self.cap) & (not req.optional)
-        need = (need | req.tick) & (req.region is None)
+        long = (dist > req.mark_r + self.gap + 0.45 * self.cap) & (not req.optional) & (req.region is None)
+        drawn = long | (req.tick and req.region is None)
         rim = req.mark_r if req.rim is None else req.rim
         start = m + v / np.maximum(dist, 1e-9)[:, None] * rim
-        return need, start, end
+        return drawn, long, start, end
+
+
+_FAR = -1e9  # where an unplaced label's box "is": overlaps nothing
 
 
 def place_labels(requests: list[LabelRequest], shape, cap: int, mark_boxes=(), fixed_boxes=(), edge=None,
@@ -424,69 +466,95 @@ def place_labels(requests: list[LabelRequest], shape, cap: int, mark_boxes=(), f
     """
     marks = np.asarray(list(mark_boxes), float).reshape(-1, 4)
     P = _Placement(shape, cap, marks, np.asarray(list(fixed_boxes), float).reshape(-1, 4), edge, cover, strokes)
-    cands, valid, cost = [], [], []
-    for req in requests:
-        b, dirs = P.candidates(req)
-        v, c = P.static(req, b, dirs)
-        if not v.any() and not req.optional and req.region is None:
+    n = len(requests)
+    made = [P.candidates(req) for req in requests]
+    valid, cost = P.static_many(requests, [m[0] for m in made], [m[1] for m in made])
+    cands: list[np.ndarray] = [np.zeros((0, 4))] * n
+    costs: list[np.ndarray] = [np.zeros(0)] * n
+
+    def keep(i: int, b: np.ndarray, v: np.ndarray, c: np.ndarray) -> None:
+        """Request i's free candidates, cheapest first."""
+        order_ = np.argsort(np.where(v, c, np.inf), kind="stable")[: int(v.sum())]
+        cands[i], costs[i] = b[order_], c[order_]
+
+    for i, req in enumerate(requests):
+        if not valid[i].any() and not req.optional and req.region is None:
             b, dirs = P.candidates(req, far=True)
             v, c = P.static(req, b, dirs)
-        cands.append(b)
-        valid.append(v)
-        cost.append(c)
-    n = len(requests)
+            keep(i, b, v, c)
+        else:
+            keep(i, made[i][0], valid[i], cost[i])
     # the best spot each label would take alone: the others avoid it while it is still unplaced
-    home = np.array([cands[i][np.argmin(np.where(valid[i], cost[i], np.inf))] if valid[i].any()
-                     else [0, 0, 0, 0] for i in range(n)], float).reshape(-1, 4)
-    near = [int((valid[i] & (cost[i] < cost[i][valid[i]].min() + cap if valid[i].any() else False)).sum())
-            for i in range(n)]
+    home = np.array([cands[i][0] if len(cands[i]) else (_FAR,) * 4 for i in range(n)], float).reshape(-1, 4)
+    home_hit = [_overlaps(cands[i], home, P.pad) if len(cands[i]) else np.zeros((0, n), bool) for i in range(n)]
+    for i in range(n):
+        home_hit[i][:, i] = False
+    near = [int((costs[i] < costs[i][0] + cap).sum()) if len(costs[i]) else 0 for i in range(n)]  # fewest first
     order = sorted(range(n), key=lambda i: (requests[i].optional, requests[i].priority, near[i], i))
-    boxes: list[np.ndarray | None] = [None] * n
-    leaders: list[tuple[np.ndarray, np.ndarray] | None] = [None] * n
+    boxes = np.full((n, 4), _FAR)
+    placed_mask = np.zeros(n, bool)
+    lead_s, lead_e = np.zeros((n, 2)), np.zeros((n, 2))
+    drawn_leader, long_leader = np.zeros(n, bool), np.zeros(n, bool)
+    unplaced = np.ones(n, bool)
+    obstacles_of = {}
 
-    def choose(i: int, unplaced: set[int]):
-        req = requests[i]
-        idx = np.nonzero(valid[i])[0]
-        others = [j for j in range(n) if j != i and boxes[j] is not None]
-        placed = np.array([boxes[j] for j in others], float).reshape(-1, 4)
-        if len(placed) and len(idx):
-            idx = idx[~_overlaps(cands[i][idx], placed, P.pad).any(axis=1)]
-        if not len(idx):
-            return None, None
-        b, c = cands[i][idx], cost[i][idx].copy()
-        need, s, e = P.leader_ends(req, b)
-        if need.any():
-            obstacles = np.vstack([placed, P.fixed, np.delete(P.marks, _own_marks(req, P.marks), axis=0)])
-            c[need] += 2.0 * cap * _segments_hit(s[need], e[need], obstacles).sum(axis=1)
-        ls = [leaders[j] for j in others if leaders[j] is not None]
-        if ls:
-            crossed = _segments_hit(np.array([x[0] for x in ls]), np.array([x[1] for x in ls]), b).sum(axis=0)
-            c += 2.0 * cap * crossed  # an earlier leader through the candidate
-        ahead = [j for j in unplaced if j != i and valid[j].any()]
-        if ahead:
-            c += 0.8 * cap * _overlaps(b, home[ahead], P.pad).sum(axis=1)
-        k = int(np.argmin(c))
-        return b[k], ((s[k], e[k]) if need[k] else None)
+    def choose(i: int):
+        """The cheapest free candidate of request ``i`` given the labels placed (candidates in order of their
+        static cost, in batches: penalties only add, so a batch whose cheapest exceeds the best so far ends it)."""
+        req, b_all, c_all = requests[i], cands[i], costs[i]
+        best, best_k, best_leader = np.inf, -1, None
+        crossing = long_leader & placed_mask
+        for lo in range(0, len(b_all), 24):
+            if c_all[lo] >= best:
+                break
+            b, c = b_all[lo:lo + 24], c_all[lo:lo + 24].copy()
+            free = ~_overlaps(b, boxes, P.pad).any(axis=1)
+            if not free.any():
+                continue
+            need, long, s, e = P.leader_ends(req, b)
+            if long.any():
+                if i not in obstacles_of:
+                    obstacles_of[i] = np.vstack([P.fixed, np.delete(P.marks, _own_marks(req, P.marks), axis=0)])
+                obstacles = np.vstack([boxes[placed_mask], obstacles_of[i]])
+                c[long] += 2.0 * cap * _segments_hit(s[long], e[long], obstacles).sum(axis=1)
+            if crossing.any():
+                c += 2.0 * cap * _segments_hit(lead_s[crossing], lead_e[crossing], b).sum(axis=0)
+            c += 0.8 * cap * home_hit[i][lo:lo + 24][:, unplaced].sum(axis=1)
+            c[~free] = np.inf
+            k = int(np.argmin(c))
+            if c[k] < best:
+                best, best_k = c[k], lo + k
+                best_leader = (s[k], e[k], bool(long[k])) if need[k] else None
+        return (None, None) if best_k < 0 else (b_all[best_k], best_leader)
 
-    unplaced = set(range(n))
+    def put(i: int, box, leader) -> None:
+        boxes[i] = box if box is not None else _FAR
+        placed_mask[i] = box is not None
+        drawn_leader[i] = leader is not None
+        long_leader[i] = leader is not None and leader[2]
+        if leader is not None:
+            lead_s[i], lead_e[i] = leader[0], leader[1]
+
     for i in order:
-        unplaced.discard(i)
-        box, leader = choose(i, unplaced)
+        unplaced[i] = False
+        box, leader = choose(i)
         if box is None and not requests[i].optional and requests[i].region is None:
-            cands[i], dirs = P.candidates(requests[i], far=True)  # crowded out: farther, with a leader
-            valid[i], cost[i] = P.static(requests[i], cands[i], dirs)
-            box, leader = choose(i, unplaced)
+            b, dirs = P.candidates(requests[i], far=True)  # crowded out: farther, with a leader
+            v, c = P.static(requests[i], b, dirs)
+            keep(i, b, v, c)
+            home_hit[i] = np.zeros((len(cands[i]), n), bool)
+            box, leader = choose(i)
         if box is None and not requests[i].optional:
-            box, leader = _least_bad(P, requests[i], cands[i], valid[i], cost[i], boxes)
-        boxes[i], leaders[i] = box, leader
-    for i in order:  # one repair pass: each label that needed a leader again, all the others fixed
-        if boxes[i] is None or leaders[i] is None:
+            box, leader = _least_bad(P, requests[i], *P.candidates(requests[i], far=True), boxes[placed_mask])
+        put(i, box, leader)
+    for i in order:  # one repair pass: each label with a long leader again, all the others fixed
+        if not long_leader[i]:
             continue
-        old_box, old_leader = boxes[i], leaders[i]
-        boxes[i], leaders[i] = None, None
-        box, leader = choose(i, set())
-        boxes[i], leaders[i] = (box, leader) if box is not None else (old_box, old_leader)
-    return [(boxes[i], leaders[i] is not None) for i in range(n)]
+        old = boxes[i].copy(), (lead_s[i].copy(), lead_e[i].copy(), True)
+        put(i, None, None)
+        box, leader = choose(i)
+        put(i, *((box, leader) if box is not None else old))
+    return [(boxes[i].copy() if placed_mask[i] else None, bool(drawn_leader[i])) for i in range(n)]
 
 
 def _own_marks(req: LabelRequest, marks: np.ndarray) -> list[int]:
@@ -498,9 +566,9 @@ def _own_marks(req: LabelRequest, marks: np.ndarray) -> list[int]:
     return list(np.nonzero(inside)[0])
 
 
-def _least_bad(P: _Placement, req: LabelRequest, b: np.ndarray, v: np.ndarray, c: np.ndarray, boxes):
-    """A required label with no free place: the candidate with the fewest overlaps (reported by the checks)."""
-    placed = np.array([x for x in boxes if x is not None], float).reshape(-1, 4)
+def _least_bad(P: _Placement, req: LabelRequest, b: np.ndarray, dirs: np.ndarray, placed: np.ndarray):
+    """A required label with no free place: the candidate with the fewest overlaps (the checks report it)."""
+    v, c = P.static(req, b, dirs)
     inside = (b[:, 0] >= 0) & (b[:, 1] >= 0) & (b[:, 2] <= P.w) & (b[:, 3] <= P.h)
     clash = _overlaps(b, placed, 0.0).sum(axis=1) * 1000.0 + (~v) * 100.0 + np.where(np.isfinite(c), c, 1e6)
     clash = np.where(inside, clash, np.inf)
@@ -653,7 +721,8 @@ class Canvas:
                          sum(req.plate_style.border) > 150 else (255, 255, 255), self.leader_px, cv2.LINE_AA, shift=4)
             drawn.append((req, (x0, y0, x1, y1), leader))
         for req, (x0, y0, _, _), _ in drawn:
-            paste(self.out, plate(req.text, req.plate_style, self.cap), x0, y0)
+            paste(self.out, plate(req.text, req.plate_style, self.cap), x0, y0,
+                  _blend_parts(req.text, req.plate_style, self.cap))
         for req, box, leader in drawn:
             labels.append(Label(req.text, req.mark, box, req.kind, req.mark_box, bool(leader)))
         return _record(self.out, labels)
@@ -739,9 +808,9 @@ def keypoints_onto(cv: Canvas, keypoints: list[Keypoint], mask: np.ndarray | Non
                    priority: int = 0) -> None:
     """Grasp keypoints on ``cv``: filled magenta dots in white rings, labelled P1..P5 on yellow plates."""
     r = cv.px(5.0)
-    if mask is not None and np.any(mask):
-        ys, xs = np.nonzero(mask)
-        centre = np.array([xs.mean(), ys.mean()])
+    m = cv2.moments(np.asarray(mask, np.uint8), binaryImage=True) if mask is not None else {"m00": 0}
+    if m["m00"] > 0:
+        centre = np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
     elif keypoints:
         centre = np.mean([kp.xy for kp in keypoints], axis=0)
     else:
@@ -777,6 +846,13 @@ def grid_label(gx: float, gy: float) -> str:
     return f"[{num(gx)};{num(gy)}]"
 
 
+def _grid_pixels(grid: TableGrid, gxy, z: float = 0.0) -> np.ndarray:
+    """Pixels of many grid coordinates at once (what :meth:`TableGrid.to_pixel` gives one by one)."""
+    g = np.atleast_2d(np.asarray(gxy, float)) * grid.spec.cell_m
+    pts = np.column_stack([g, np.full(len(g), z), np.ones(len(g))]) @ grid.T_base_marker.T
+    return grid.camera.project(pts[:, :3])
+
+
 _VERTEX_SIDE = (1.0, -1.0)  # grid labels rather up-right of their vertex, the same corner for all
 
 
@@ -791,17 +867,17 @@ def draw_grid(rgb: np.ndarray, grid: TableGrid, step: float = 1.0, labels: bool 
     cv = Canvas(rgb, avoid, draw_outline=False)
     n = grid.spec.cells
     vals = np.round(np.arange(0.0, n + 1e-9, step), 6)
-    for v in vals:
-        for a, b in (((v, 0.0), (v, n)), ((0.0, v), (n, v))):
-            pa, pb = grid.to_pixel(*a), grid.to_pixel(*b)
-            if np.all(np.isfinite([*pa, *pb])):
-                cv2.line(cv.out, subpixel(pa), subpixel(pb), GRID_COLOUR, max(1, round(cv.unit)), cv2.LINE_AA, shift=4)
-                cv._stroke_raster(pa, pb, 1)
+    ends = [e for v in vals for e in ((v, 0.0), (v, n), (0.0, v), (n, v))]
+    px = _grid_pixels(grid, ends)
+    for pa, pb in zip(px[0::2], px[1::2]):
+        if np.all(np.isfinite([*pa, *pb])):
+            cv2.line(cv.out, subpixel(pa), subpixel(pb), GRID_COLOUR, max(1, round(cv.unit)), cv2.LINE_AA, shift=4)
+            cv._stroke_raster(pa, pb, 1)
     if not labels:
         return _record(cv.out, cv.prior)
     r = cv.px(2.5)
-    for gx, gy in grid.vertices(step):
-        p = grid.to_pixel(gx, gy)
+    verts = grid.vertices(step)
+    for (gx, gy), p in zip(verts, _grid_pixels(grid, verts)):
         if np.all(np.isfinite(p)) and 0 <= p[0] < cv.w and 0 <= p[1] < cv.h:
             box = cv.small_dot(p, r, GRID_COLOUR)
             cv.label(grid_label(gx, gy), p, "grid", "grid", mark_r=r + cv.px(4), mark_box=box, prefer=_VERTEX_SIDE,
@@ -815,16 +891,16 @@ def draw_cube(rgb: np.ndarray, cube: ObserveCube, avoid: np.ndarray | None = Non
     n = cube.grid.spec.cells
     vals = np.linspace(0.0, n, cube.divisions + 1)
     width = max(1, round(2 * cv.unit))
+    ends = [e for v in vals for e in ((v, 0.0), (v, n), (0.0, v), (n, v))]
     for z, colour in zip(cube.LAYERS_M, cube.LAYER_COLOURS):
-        for v in vals:
-            for a, b in (((v, 0.0), (v, n)), ((0.0, v), (n, v))):
-                pa, pb = cube.grid.to_pixel(*a, z), cube.grid.to_pixel(*b, z)
-                if np.all(np.isfinite([*pa, *pb])):
-                    cv2.line(cv.out, subpixel(pa), subpixel(pb), colour, width, cv2.LINE_AA, shift=4)
-                    cv._stroke_raster(pa, pb, width)
+        px = _grid_pixels(cube.grid, ends, z)
+        for pa, pb in zip(px[0::2], px[1::2]):
+            if np.all(np.isfinite([*pa, *pb])):
+                cv2.line(cv.out, subpixel(pa), subpixel(pb), colour, width, cv2.LINE_AA, shift=4)
+                cv._stroke_raster(pa, pb, width)
     r = cv.px(3.0)
-    for gx, gy in cube.vertices():
-        p = cube.grid.to_pixel(gx, gy)
+    verts = cube.vertices()
+    for (gx, gy), p in zip(verts, _grid_pixels(cube.grid, verts)):
         if np.all(np.isfinite(p)) and 0 <= p[0] < cv.w and 0 <= p[1] < cv.h:
             box = cv.small_dot(p, r, cube.LAYER_COLOURS[0])
             cv.label(grid_label(gx, gy), p, "cube", "cube", mark_r=r + cv.px(4), mark_box=box, prefer=_VERTEX_SIDE,

@@ -4,9 +4,14 @@ Shared by every method (ZS-IP, MOKA-style, PIVOT-style), so that they differ
 in what they ask, never in how a pixel becomes a robot target:
 
 * :func:`push_to_3d` — a push runs on the horizontal plane 1.2 cm below the
-  target's top where the pusher meets it (read from depth), kept between 1.5
-  and 3.5 cm above the table (the fingertips end 9 mm below the TCP: low
-  enough to catch the object, high enough to clear what it lies on).
+  target's top (read from depth), kept between 1.5 and 3.5 cm above the
+  table (the fingertips end 9 mm below the TCP: low enough to catch the
+  object, high enough to clear what it lies on). :func:`plan_push` /
+  :func:`push_plans` check that the closed fingers can come straight down at
+  the line's start P (nothing there, a neighbour or the target, higher than
+  the fingertips; nothing under the hand higher than it), slide P along the
+  line towards the target where something is in the way, and leave out a
+  line with no room at all (:class:`UnpushableError` when no line has any).
 * :func:`plan_grasp` / :func:`grasp_to_3d` — a top-down grasp that the open
   fingers can really close on, measured only from what an RGB-D camera gives
   (the target's mask and the depth image as base-frame points; never the
@@ -95,6 +100,94 @@ def push_to_3d(start_px, end_px, frame: Frame, mask: np.ndarray, obj: str | None
     start = point_on_plane(start_px, frame.camera, z)
     end = point_on_plane(end_px, frame.camera, z)
     return Push(tuple(float(v) for v in start), tuple(float(v) for v in end), obj)
+
+
+class UnpushableError(ZsipError):
+    """No push line of the object has a place where the pusher can come down before it."""
+
+
+@dataclass(frozen=True)
+class PushPlan:
+    """A push line's 3-D push, and whether the closed fingers can come down at its start (P)."""
+
+    ok: bool
+    push: Push
+    start_px: tuple[float, float]
+    moved_m: float = 0.0
+    reason: str = ""
+
+
+#: the closed fingers side by side, the pusher: half-extents along the push and across it
+PUSHER_HALF_M = (FINGER_HALF_WIDTH_M, FINGER_DEPTH_M)
+MIN_PUSH_CLEARANCE_M = 0.015  # P no nearer the target than this (the pusher's half-depth and a margin)
+
+
+def _pusher_blocked(cloud: _Cloud, start, d, z: float) -> str:
+    """Why the closed fingers cannot come straight down to ``start`` (TCP at height ``z``, pushing along ``d``), or ""."""
+    yaw = float(np.arctan2(d[1], d[0]))  # the push direction, the pusher's "along"
+    tip = z - FINGERTIP_BELOW_TCP_M
+    limit = max(tip - 0.002, TABLE_LEVEL_M)
+    for pts, what in ((cloud.target, "the target"), (cloud.other, "a neighbour")):
+        if not len(pts):
+            continue
+        q = _rot(pts, start, yaw)
+        fingers = (np.abs(q[:, 0]) <= PUSHER_HALF_M[0] + FOOTPRINT_MARGIN_M) & (
+            np.abs(q[:, 1]) <= PUSHER_HALF_M[1] + FOOTPRINT_MARGIN_M)
+        hand = (np.abs(q[:, 0]) <= PALM_HALF_M[0]) & (np.abs(q[:, 1]) <= PALM_HALF_M[1])
+        high = pts[:, 2]
+        if (fingers & (high > limit)).any():
+            return f"the fingers would come down on {what} ({100 * float(high[fingers & (high > limit)].max()):.1f} cm high)"
+        if what != "the target" and (hand & (high > z - PALM_BELOW_TCP_M - 0.003)).any():  # it goes on into the target
+            return f"the hand would come down on {what} ({100 * float(high[hand].max()):.1f} cm high)"
+    return ""
+
+
+def plan_push(line, frame: Frame, mask: np.ndarray, obj: str | None = None) -> PushPlan:
+    """The push of a push line, with its start moved along the line to where the pusher can come down.
+
+    The closed fingers (and the hand above them) come straight down at P:
+    nothing there may stand higher than the fingertips (from depth, the
+    target included). Where something does, P slides along the line towards
+    the target, no nearer than :data:`MIN_PUSH_CLEARANCE_M`; where no place is
+    free, the plan is not ``ok`` and says why.
+    """
+    push = push_to_3d(line.start, line.end, frame, mask, obj)
+    start, end = np.asarray(push.start, float), np.asarray(push.end, float)
+    d = (end - start)[:2]
+    d /= max(np.linalg.norm(d), 1e-9)
+    z = float(start[2])
+    cloud = _Cloud(frame, mask, start)
+    why = _pusher_blocked(cloud, start, d, z)
+    if not why:
+        return PushPlan(True, push, tuple(line.start))
+    contact = point_on_plane(line.contact, frame.camera, z) if getattr(line, "contact", None) is not None else start
+    room = float((np.asarray(contact)[:2] - start[:2]) @ d)  # from P forward to where the line meets the target
+    for ahead in np.arange(0.0025, max(room - MIN_PUSH_CLEARANCE_M, 0.0) + 1e-9, 0.0025):
+        p = start.copy()
+        p[:2] += d * ahead
+        if not _pusher_blocked(cloud, p, d, z):
+            px = frame.camera.project(p[None])[0]
+            moved = replace(push, start=tuple(float(v) for v in p))
+            return PushPlan(True, moved, (float(px[0]), float(px[1])), float(ahead))
+    return PushPlan(False, push, tuple(line.start), 0.0, why)
+
+
+def push_plans(lines, frame: Frame, mask: np.ndarray, obj: str | None = None):
+    """The push lines the pusher can start, each with its :class:`Push`, renumbered 1..n; P moved where needed.
+
+    Raises :class:`UnpushableError`, saying why, when none can.
+    """
+    out = []
+    reasons = []
+    for ln in lines:
+        plan = plan_push(ln, frame, mask, obj)
+        if not plan.ok:
+            reasons.append(plan.reason)
+            continue
+        out.append((replace(ln, index=len(out) + 1, start=plan.start_px), plan.push))
+    if not out:
+        raise UnpushableError(f"no push line has room to start: {reasons[0] if reasons else 'no line'}")
+    return out
 
 
 def grasp_yaw(frame: Frame, mask: np.ndarray, z: float) -> float:

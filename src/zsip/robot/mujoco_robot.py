@@ -51,6 +51,9 @@ MOVE_SPEED = 0.10  # m/s for approach and retreat lines
 PLACE_SPEED = 0.04  # m/s for the last, guarded centimetres of a put-down
 LIFT_CHECK = 0.04  # an object counts as lifted once it has risen this far (m)
 AXIS_MISS_M = 0.02  # a camera move fails when its optical axis passes further than this from its aim
+#: where a camera pose is out of reach, the camera slides along its optical axis by these (m, + nearer the scene)
+CAMERA_SLIDES_M = (0.0, 0.10, 0.20, -0.10)
+CAMERA_MIN_RANGE_M = 0.20  # never slid nearer than this to what it looks at (a RealSense's near range)
 
 
 class MujocoRobot:
@@ -329,29 +332,55 @@ class MujocoRobot:
     def move_camera(self, pose: Pose) -> MotionResult:
         """Put cam1's optical frame at ``pose`` (base frame), or say why not.
 
-        Within 1 cm and 3 degrees, and with the optical axis passing within
-        :data:`AXIS_MISS_M` of where the pose's axis meets the table (or 0.5 m
-        ahead, for a pose looking above the horizon): what the camera was aimed at.
+        Where the arm cannot put the camera exactly there (out of reach, or
+        outside the workspace), it slides the camera along its own optical axis
+        by up to :data:`CAMERA_SLIDES_M` (nearer what it looks at first, never
+        nearer than :data:`CAMERA_MIN_RANGE_M` to where the axis meets the
+        table): the view stays centred on the same point, a little closer or
+        further (``details["slid_m"]``, + nearer). The camera must end within
+        1 cm and 3 degrees of the pose it went for, with its optical axis
+        within :data:`AXIS_MISS_M` of where ``pose`` aims it (where its axis
+        meets the table, or 0.5 m ahead for a pose looking above the horizon).
         """
         t0, s0 = self.data.time, self._path
         T = pose.matrix()
-        why = self._bounds(T[:3, 3])
-        if why:
-            return self._result("move_camera", s0, t0, Failure.OUT_OF_BOUNDS, f"camera target: {why}")
-        if T[2, 3] < 0.10:
-            return self._result("move_camera", s0, t0, Failure.OUT_OF_BOUNDS,
-                                f"camera target {T[2, 3]:.3f} m is below the 0.10 m minimum height")
-        failure, reason = self._goto_pose(T[:3, 3], T[:3, :3] @ CV_TO_MJ, site="cam1_site")
+        R = T[:3, :3] @ CV_TO_MJ
+        axis = T[:3, 2]
+        reach = -T[2, 3] / axis[2] if axis[2] < -1e-6 else 0.5  # how far ahead the aimed point is
+        first: tuple[Failure, str] | None = None
+        target = None
+        for slide in CAMERA_SLIDES_M:
+            if slide > 0 and reach - slide < CAMERA_MIN_RANGE_M:
+                continue
+            pos = T[:3, 3] + slide * axis
+            why = self._bounds(pos)
+            if not why and pos[2] < 0.10:
+                why = f"camera target {pos[2]:.3f} m is below the 0.10 m minimum height"
+            if why:
+                first = first or (Failure.OUT_OF_BOUNDS, f"camera target: {why}")
+                continue
+            res = self._ik(pose_matrix(pos, R), "cam1_site")
+            if not res.ok:
+                first = first or (Failure.UNREACHABLE, f"no joint solution puts the camera at {_fmt(pos)} (best "
+                                  f"{res.position_error * 1000:.0f} mm, {res.angle_error_deg:.0f} deg off)")
+                continue
+            target = (slide, pos, res.q)
+            break
+        if target is None:
+            return self._result("move_camera", s0, t0, *first)
+        slide, pos, q = target
+        failure, reason = self._goto(q)
         if failure is None:
             got = self.world.camera_info("cam1").T_base_cam
-            dp = float(np.linalg.norm(got[:3, 3] - T[:3, 3]))
+            dp = float(np.linalg.norm(got[:3, 3] - pos))
             da = float(np.degrees(angle_between(got[:3, :3], T[:3, :3])))
             miss = _axis_miss(got, T)
             if dp > 0.01 or da > 3.0 or miss > AXIS_MISS_M:
                 failure, reason = self._stopped(f"the camera ended {dp * 1000:.0f} mm / {da:.1f} deg off "
                                                 f"(its axis {miss * 1000:.0f} mm from where it was aimed)")
         return self._result("move_camera", s0, t0, failure, reason,
-                            end_point=tuple(float(v) for v in self.world.camera_info("cam1").T_base_cam[:3, 3]))
+                            end_point=tuple(float(v) for v in self.world.camera_info("cam1").T_base_cam[:3, 3]),
+                            details={"slid_m": round(float(slide), 3)})
 
     def push(self, start, end) -> MotionResult:
         """Closed fingers from ``start`` to ``end`` in a straight line at ``start``'s height."""

@@ -221,17 +221,24 @@ class Task(ABC):
 
     def build(self, seed: int = 0, config: WorldConfig | None = None) -> Scene:
         """The scene of ``seed``: same seed, same scene; different seeds move and turn things."""
+        placed, info = self._layout(seed)
+        cfg = config or WorldConfig(shadows=self.shadows)
+        world = World(placed, cfg)
+        initial = world.object_poses()
+        return Scene(self, int(seed), world, self.annotate(world, info), info, initial)
+
+    def facts(self, seed: int = 0) -> dict:
+        """The per-seed facts of ``seed``'s scene (the word printed, the language ...), without building a world."""
+        return self._layout(seed)[1]
+
+    def _layout(self, seed: int) -> tuple[list[Placed], dict]:
         if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
             raise ZsipError(f"seed must be a non-negative integer, got {seed!r}")
         rng = np.random.default_rng([int(seed), _stable_hash(self.id)])
         origin = np.array(self.origin) + rng.uniform(-self.jitter_xy, self.jitter_xy, 2)
         yaw = float(rng.uniform(-self.jitter_yaw, self.jitter_yaw))
         info: dict = {}
-        placed = self.layout(rng, origin, yaw, info)
-        cfg = config or WorldConfig(shadows=self.shadows)
-        world = World(placed, cfg)
-        initial = world.object_poses()
-        return Scene(self, int(seed), world, self.annotate(world, info), info, initial)
+        return self.layout(rng, origin, yaw, info), info
 
 
 def _stable_hash(text: str) -> int:

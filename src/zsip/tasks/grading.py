@@ -86,7 +86,7 @@ ECHO_WORDS = ("robot", "panda", "franka")
 COMMON_OBJECTS = (
     "nail", "bolt", "nut", "washer", "coin", "key", "battery", "pen", "pencil", "marker", "cable", "wire",
     "charger", "sd card", "memory card", "chip", "button", "ring", "clip", "rubber band", "eraser", "block",
-    "brick", "lego", "tin", "can", "cup", "mug", "book", "stone", "pebble", "marble", "bead", "cherry",
+    "brick", "lego", "tin", "cup", "mug", "book", "stone", "pebble", "marble", "bead", "cherry",
     "raspberry", "tomato", "grape", "apple", "candy", "screwdriver", "envelope", "phone", "sponge", "dice",
     "ball", "spoon", "fork",
 )
@@ -237,10 +237,10 @@ def _grade_object(said, accepted, rejected, vague, others, query) -> Verdict:
             return Verdict("wrong", f"names a near-miss ({', '.join(pos['rejected'])}), not the answer", answer=said)
         if negated:
             return Verdict("wrong", f"negates the answer ({', '.join(negated)})", answer=said)
-        if pos["other"]:
-            return Verdict("wrong", f"names something else ({', '.join(pos['other'])})", answer=said)
         if unable:
             return Verdict("wrong", f"says it cannot answer ({unable[0]!r})", answer=said)
+        if pos["other"]:
+            return Verdict("wrong", f"names something else ({', '.join(pos['other'])})", answer=said)
         if pos["vague"]:
             return Verdict("ambiguous", f"too vague to count ({', '.join(pos['vague'])}): it names no single thing",
                            answer=said)

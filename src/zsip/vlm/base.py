@@ -538,6 +538,9 @@ class BaseVLM(ABC):
     def close(self) -> None:
         """Release the client's connections (optional)."""
 
+    def notify(self, text: str) -> None:
+        """The episode's progress in a line (a step's outcome); a model ignores it, a reader's page shows it."""
+
 
 def scrub_secrets(exc: BaseException, secrets: Iterable[str]) -> None:
     """Replace every secret in the error's message, ``raw`` and ``body`` by ``***``; drop a cause that holds one."""

@@ -101,6 +101,9 @@ class RecordingVLM:
         self.__dict__.update(state)
         self._lock = threading.Lock()
 
+    def notify(self, text: str) -> None:
+        self.inner.notify(text)
+
     def encode_image(self, image: Any) -> ImagePart:
         return self.inner.encode_image(image)
 
