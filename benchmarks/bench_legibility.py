@@ -73,9 +73,9 @@ def pivot_sets(frame, mask, rng) -> dict[str, np.ndarray]:
         mean, cov = pivot.refit(cands[:3], pivot.PivotConfig().floor_px)
         cands = pivot.sample(rng, mean, cov, n)
     out = {"pivot_arrows_r1": r1, "pivot_arrows_r3": cands}
-    for key in out:
-        out[key][:, 0::2] = np.clip(out[key][:, 0::2], 2, w - 3)
-        out[key][:, 1::2] = np.clip(out[key][:, 1::2], 2, h - 3)
+    for c in out.values():
+        c[:, 0::2] = np.clip(c[:, 0::2], 2, w - 3)
+        c[:, 1::2] = np.clip(c[:, 1::2], 2, h - 3)
     pts = pivot.sample(rng, centroid, np.eye(2) * spread ** 2, n)
     mask_pts = np.column_stack([xs, ys]).astype(float)
     for i, p in enumerate(pts):

@@ -30,10 +30,11 @@ from pathlib import Path
 
 import pytest
 
-from zsip.eval.bench import read_results
+from zsip.errors import ZsipError
+from zsip.eval.bench import BenchConfig, read_results, run_bench
+from zsip.eval.ray_executor import ray_address
 
 pytest.importorskip("ray")
-pytestmark = pytest.mark.slow
 
 RAY = [str(Path(sys.executable).with_name("ray"))]  # the `ray` command of this environment
 #: the worker node's `ray start`, keeping the head's 127.0.0.1 address as given (see the module's docstring)
@@ -84,7 +85,7 @@ def stop(proc: subprocess.Popen, sig: int = signal.SIGTERM) -> None:
     if proc.poll() is None:
         try:
             os.killpg(proc.pid, sig)
-            proc.wait(15)
+            proc.wait(5)
         except ProcessLookupError:
             pass
         except subprocess.TimeoutExpired:
@@ -195,6 +196,7 @@ def assert_each_episode_once(out: Path) -> list[dict]:
     return rows
 
 
+@pytest.mark.slow
 def test_a_sweep_runs_on_both_nodes_and_survives_losing_one(cluster, tmp_path):
     ids = cluster.node_ids()
 
@@ -222,5 +224,30 @@ def test_a_sweep_runs_on_both_nodes_and_survives_losing_one(cluster, tmp_path):
 
     # 3. the same sweep again over that folder: everything is recorded, nothing runs, nothing is added
     before = (second / "results.jsonl").read_text()
-    finished(cluster.sweep(second, "--ray-address", cluster.address), second)
-    assert (second / "results.jsonl").read_text() == before
+    cfg = BenchConfig(["task1"], ["zsip"], ["oracle"], trials=EPISODES, executor="ray", ray_address=cluster.address)
+    ran = []
+    assert len(run_bench(cfg, second, progress=lambda row, done, total: ran.append(row))) == EPISODES
+    assert not ran and (second / "results.jsonl").read_text() == before
+
+
+def test_the_address_comes_from_the_option_then_ray_address(monkeypatch):
+    monkeypatch.setenv("RAY_ADDRESS", "10.0.0.5:6379")
+    assert ray_address("127.0.0.1:7000") == "127.0.0.1:7000"
+    assert ray_address(None) == "10.0.0.5:6379"
+    monkeypatch.delenv("RAY_ADDRESS")
+    assert ray_address(None) is None  # a Ray of its own on this machine
+
+
+def test_an_address_nothing_answers_on_stops_the_sweep_at_once(tmp_path):
+    cfg = BenchConfig(["task1"], ["expert"], trials=1, executor="ray", ray_address=f"127.0.0.1:{free_port()}")
+    t0 = time.monotonic()
+    with pytest.raises(ZsipError, match="cannot reach the Ray cluster at 127.0.0.1"):
+        run_bench(cfg, tmp_path)
+    assert time.monotonic() - t0 < 30
+    with pytest.raises(ZsipError, match="needs --executor ray"):
+        run_bench(BenchConfig(["task1"], ["expert"], trials=1, ray_address="127.0.0.1:6379"), tmp_path)
+
+
+def test_a_process_pool_row_names_its_executor_and_host(tmp_path):
+    (row,) = run_bench(BenchConfig(["task1"], ["expert"], trials=1, workers=1, save_episodes=False), tmp_path)
+    assert (row["executor"], row["node"], row["host"]) == ("process", socket.gethostname(), socket.gethostname())

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from tests import legibility_gaps
 from zsip.agent.analyser import analyser_question
 from zsip.agent.memory import Memory
 from zsip.agent.parsing import AnalyserReply
@@ -67,7 +66,9 @@ def test_passive_fails_every_hidden_goal_task():
         assert len(ep.steps) == 1 and ep.steps[0].action is None
 
 
-@pytest.mark.parametrize("tid", legibility_gaps.tasks(TASKS))  # Task VIII: its goal is never legible today
+# Task VIII too: the observe cube now aims the camera at the chosen point (issue 13), and from the option the
+# oracle takes the strawberry is legible; the expert's own pose (tests/baselines/test_expert.py) still is not
+@pytest.mark.parametrize("tid", TASKS)
 def test_zsip_with_the_oracle_solves_every_task(tid):
     ep = run_episode(tid, 0, None, EpisodeConfig(animation_period_s=0))
     assert ep.success and ep.status == "resolved", [s.outcome for s in ep.steps]

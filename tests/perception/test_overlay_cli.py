@@ -45,12 +45,16 @@ def test_annotate_cli_on_a_rendered_scene_and_on_a_photo(tmp_path):
     assert out.returncode == 0, out.stderr
     for mode in ("push", "grasp", "grid", "cube"):
         assert (tmp_path / "scene" / f"cam1_eo_{mode}.png").is_file()
+        labels = json.loads((tmp_path / "scene" / f"cam1_eo_{mode}.labels.json").read_text())  # what it drew
+        assert labels and all({"text", "mark_px", "box_px"} <= set(lb) for lb in labels)
     img = tmp_path / "scene" / "cam1_rgb.png"
     res = zsip("annotate", str(img), "--object", "the lego structure", "--mode", "push", "--out",
                str(tmp_path / "push.png"))
     assert res.returncode == 0, res.stderr
     assert "lego_blocks" in res.stdout and "P6" in res.stdout
     assert np.asarray(Image.open(tmp_path / "push.png")).shape == (480, 640, 3)
+    drawn = json.loads((tmp_path / "push.labels.json").read_text())
+    assert sorted(lb["text"] for lb in drawn) == sorted([f"P{i}" for i in range(1, 7)] + [f"D{i}" for i in range(1, 7)])
     # a plain photo: a mask works, the grid needs a camera
     photo = np.full((200, 240, 3), 180, np.uint8)
     Image.fromarray(photo).save(tmp_path / "photo.png")

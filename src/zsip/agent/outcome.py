@@ -76,30 +76,42 @@ def target_box(segmenter, frame: Frame, name: str):
     return region_box(segs[0].mask) if segs and segs[0].mask.any() else None
 
 
-def _where(segmenter, frame: Frame, name: str) -> np.ndarray | None:
+def _where(segmenter, frame: Frame, name: str) -> tuple[str, np.ndarray, int] | None:
+    """(the segment's label, its base-frame points, its pixel count) of ``name`` in ``frame``; None if not found."""
     try:
         segs = segmenter.segment(frame, name)
     except ZsipError:
         return None
-    return _points(frame, segs[0].mask) if segs and segs[0].mask.any() else None
+    pts = _points(frame, segs[0].mask) if segs and segs[0].mask.any() else None
+    return None if pts is None else (segs[0].label, pts, int(segs[0].mask.sum()))
 
 
-def movement(segmenter, before: Frame, after: Frame, name: str) -> tuple[float, str, float | None] | None:
-    """(distance m, image direction, turn deg or None) of ``name`` from ``before`` to ``after``; None if unseen."""
-    a, b = _where(segmenter, before, name), _where(segmenter, after, name)
-    if a is None or b is None:
+def movement(segmenter, before: Frame, after: Frame, name: str,
+             same_size: bool = False) -> tuple[float, str, float | None, str] | None:
+    """(distance m, image direction, turn deg or None, label) of ``name`` from ``before`` to ``after``.
+
+    None when it is not found in both images, or found as two different things
+    (a phrase the segmenter grounds on one object before and another after);
+    with ``same_size``, also when much more or less of it is in view (its
+    centre then moves with what covers it, not with it).
+    """
+    found_a, found_b = _where(segmenter, before, name), _where(segmenter, after, name)
+    if found_a is None or found_b is None or found_a[0] != found_b[0]:
+        return None
+    a, b = found_a[1], found_b[1]
+    if same_size and min(found_a[2], found_b[2]) < 0.7 * max(found_a[2], found_b[2]):
         return None
     ca, cb = np.median(a, axis=0), np.median(b, axis=0)
     dist = float(np.linalg.norm((cb - ca)[:2]))
     ha, hb = _heading(a), _heading(b)
     turn = None if ha is None or hb is None else float(min(abs(ha - hb), 180 - abs(ha - hb)))
-    return dist, image_direction(before, ca, cb), turn
+    return dist, image_direction(before, ca, cb), turn, found_a[0]
 
 
 def _moved_words(what: str, m: tuple[float, str, float | None] | None) -> str:
     if m is None:
         return f"the {what} is not seen in the new image"
-    dist, way, turn = m
+    dist, way, turn, _ = m
     words = f"the {what} moved {dist * 100:.0f} cm {way}" if dist >= MOVED_M else f"the {what} did not move"
     if turn is not None and turn >= TURNED_DEG:
         words += f" and turned about {turn:.0f}°"
@@ -118,13 +130,15 @@ def describe_outcome(kind: str, detail: str, result: MotionResult, segmenter, be
     if kind == "lift":
         parts.append("the object was lifted, its underside shown to the fixed camera (image attached), and it was "
                      "put back down")
+    reported = set()  # one line per thing seen, however many phrases name it
     if target:
         m = movement(segmenter, before, after, target)
         back = kind == "lift" and m is not None and m[0] < MOVED_M
         parts.append(f"the {target} is back where it was" if back else _moved_words(target, m))
+        reported.add(m[3] if m else None)
     for name in others:
-        if name and name != target:
-            m = movement(segmenter, before, after, name)
-            if m is not None and m[0] >= MOVED_M:
-                parts.append(_moved_words(name, m))
+        m = movement(segmenter, before, after, name, same_size=True) if name and name != target else None
+        if m is not None and m[0] >= MOVED_M and m[3] not in reported:
+            reported.add(m[3])
+            parts.append(_moved_words(name, m))
     return f"{detail}: done; " + "; ".join(parts)

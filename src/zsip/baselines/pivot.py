@@ -54,8 +54,9 @@ MARKER = "iterative visual prompting"
 CAMERA_HEIGHT_M = 0.35
 
 _GOALS = {
-    "push": ("Each numbered yellow arrow is a straight push of the target object: the robot's closed fingers start "
-             "at the arrow's tail and move to its head, just below the object's top."),
+    "push": ("Each numbered arrow is a straight push of the target object: the robot's closed fingers start "
+             "at the arrow's tail (a small ring) and move to its head, just below the object's top. Each arrow has "
+             "its own colour, and its number is written beyond its head on a plate edged in that colour."),
     "grasp": "Each numbered circle is a point where the robot could grasp the target object from above.",
     "lift": ("Each numbered circle is a point where the robot could grasp the target object from above, to lift it "
              "and show its underside to a second camera."),

@@ -251,6 +251,11 @@ class _Bench:
         still = rec.target_moved_m < MOVED_M and not rec.others_moved
         if still and not camera_moved:
             return self.goal_at_start
+        from zsip.tasks.visibility import MIN_PIXELS
+
+        seg = self.world.render_seg("cam1")  # cheap first: a goal with too few pixels in view is not visible
+        if int((seg == self.world.labels.index(goal.label)).sum()) < MIN_PIXELS:
+            return False
         frame = self.world.render("cam1", depth=False)
         vis = goal_visibility(self.world, goal, frame)
         if vis.visible or not getattr(vis, "there", False) or camera_moved or not rec.object:

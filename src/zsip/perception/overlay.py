@@ -8,24 +8,30 @@ rings, arrow heads, strokes), then all its labels at once by one placement
 (:func:`place_labels`), so that a reader can attach every label to its mark:
 
 * **No label box overlaps another label box, any mark, or the target's
-  outline** (hard constraints).  Each label tries candidate positions on rings
-  around its mark (16 directions, distances from touching the mark outwards);
-  a candidate costs its distance from the mark, its turn away from the label's
+  outline** (hard constraints).  Each label tries candidate positions around
+  its mark: at distances from touching the mark outwards, its box touches the
+  distance ring with a corner (the cartographer's diagonal positions) or
+  with a point of an edge (the side positions, sliding along the edge); a
+  candidate costs its distance from the mark, its turn away from the label's
   preferred side (behind a push start, beyond a push end, outwards from the
-  object for a keypoint, the same corner for every grid vertex), the share of
-  the target and of drawn strokes it covers, and a leader line's crossings.
-  Labels are placed greedily, most constrained first, each avoiding the best
-  spots the labels still to come would want; one repair pass then re-places
-  each label with all others fixed.
+  object for a keypoint, up-right for every grid vertex), the share of the
+  target and of drawn strokes it covers, and a leader line's crossings of
+  other labels and marks. Labels are placed greedily, most constrained first,
+  each avoiding the best spots the labels still to come would want; one
+  repair pass then re-places each label that needed a long leader, all others
+  fixed. A label crowded out of every near place goes farther (up to 40 cap
+  heights) with a leader.
 * **A label moved away from its mark keeps a thin leader line to it.**
 * **Plates**: dark text on a light plate with a coloured border, or light text
   on a dark plate, in DejaVu Sans Bold (shipped with matplotlib), with a cap
   height of :func:`cap_px` (15 px on a 480-row image, never under 14 px):
   sizes follow the image's height, not fixed pixels, so a larger render keeps
   the same proportions.
-* Grid and cube vertex labels are optional: one that finds no free place near
-  its vertex is left out (the grid's other labels give its coordinates);
-  every other label is always drawn.
+* Grid and cube vertex labels sit above or right of their vertex (never
+  left or below, so that no label takes the place a neighbour's would), joined
+  to it by a short tick; they are optional: one that finds no free place there
+  is left out (the grid's other labels give its coordinates). Every other
+  label is always drawn.
 
 Push starts are hollow red rings with white plates (dark text, red border),
 push ends cyan arrow heads with navy plates (white text), so start and end
@@ -339,6 +345,7 @@ def _rim(w: int, h: int, per_edge: int) -> tuple[np.ndarray, np.ndarray]:
         n += [(0, -1), (1, 0), (0, 1), (-1, 0)]
     return np.array(q, float), np.array(n, float)
 
+
 _STEPS = np.array([0.0, 0.3, 0.6, 1.0, 1.5, 2.2, 3.0, 4.0, 5.5, 7.5, 10.0])  # in cap heights
 
 
@@ -353,12 +360,17 @@ class _Placement:
         self.pad = 2.0  # air between two plates
         self.marks = mark_boxes.reshape(-1, 4).astype(float)
         self.fixed = fixed_boxes.reshape(-1, 4).astype(float)
-        self.edge_ii = None if edge is None else _integral(edge)
-        self.cover_ii = None if cover is None else _integral(cover)
-        self.strokes_ii = None if strokes is None else _integral(strokes)
+        rasters = [r for r in (edge, cover, strokes) if r is not None]
+        ii = _integral(np.dstack(rasters)) if rasters else None  # one pass for the three rasters
+        ii = ii.reshape(ii.shape[0], ii.shape[1], -1) if ii is not None else None
+        k = iter(range(3))
+        self.edge_ii = None if edge is None else ii[..., next(k)]
+        self.cover_ii = None if cover is None else ii[..., next(k)]
+        self.strokes_ii = None if strokes is None else ii[..., next(k)]
 
     # -- candidates
-    def candidates(self, req: LabelRequest, far: bool = False) -> np.ndarray:
+    def candidates(self, req: LabelRequest, far: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Candidate boxes (K x 4, pixel edges) of ``req`` and the direction from its mark towards each (K x 2)."""
         w, h = req.size
         if req.region is not None:
             rx0, ry0, rx1, ry1 = req.region
@@ -808,8 +820,11 @@ def keypoints_onto(cv: Canvas, keypoints: list[Keypoint], mask: np.ndarray | Non
                    priority: int = 0) -> None:
     """Grasp keypoints on ``cv``: filled magenta dots in white rings, labelled P1..P5 on yellow plates."""
     r = cv.px(5.0)
-    m = cv2.moments(np.asarray(mask, np.uint8), binaryImage=True) if mask is not None else {"m00": 0}
-    if m["m00"] > 0:
+    inner = [kp.xy for kp in keypoints if kp.kind == "centroid"]
+    m = cv2.moments(np.asarray(mask, np.uint8), binaryImage=True) if mask is not None and not inner else {"m00": 0}
+    if inner:  # the mask's centroid (moved onto the mask where it fell off)
+        centre = np.asarray(inner[0], float)
+    elif m["m00"] > 0:
         centre = np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
     elif keypoints:
         centre = np.mean([kp.xy for kp in keypoints], axis=0)

@@ -396,6 +396,8 @@ class BaseVLM(ABC):
 
     provider: ClassVar[str] = "base"
     supports_json_schema: bool = False
+    #: what a prompt adds when this client is sent the reply's JSON schema (where the reader finds it); None: default
+    schema_note: ClassVar[str | None] = None
     free: ClassVar[bool] = False  # tokens cost nothing (a local model)
     #: what ``provider:ARG`` must give, e.g. ``"a model name: openai:MODEL, e.g. openai:gpt-4o"``;
     #: empty: :meth:`from_spec` passes ``ARG`` on as it is, even when empty

@@ -202,6 +202,9 @@ class FilesVLM(BaseVLM):
 
     provider = "files"
     supports_json_schema = True  # the schema (with the option enums) goes into question.json
+    schema_note = ("\n\nGive your reply as one JSON object that fits `schema` in question.json beside this prompt "
+                   "(its fields are those of the output format above), or in the output format's \"- Field: value\" "
+                   "lines.")
     free = True
 
     def __init__(

@@ -431,6 +431,7 @@ class HumanVLM(BaseVLM):
 
     provider = "human"
     supports_json_schema = True  # the schema's option enums shape the page's buttons
+    schema_note = "\n\nAnswer with the buttons and fields below; they fill in the output format above."
     free = True
 
     def __init__(self, port: int | str = 0, settings: VLMSettings | None = None, *, spec: str | None = None,

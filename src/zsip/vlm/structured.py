@@ -189,6 +189,22 @@ def _kind(tp: Any) -> str:
     return "str"
 
 
+def split_outside_brackets(text: str, sep: str) -> list[str]:
+    """``text`` split at ``sep`` except inside (), [] or {}: "book (closed, brown), cup" is two items."""
+    out, depth, cur = [], 0, []
+    for ch in text:
+        if ch in "([{":
+            depth += 1
+        elif ch in ")]}":
+            depth = max(0, depth - 1)
+        if ch == sep and depth == 0:
+            out.append("".join(cur))
+            cur = []
+        else:
+            cur.append(ch)
+    return [*out, "".join(cur)]
+
+
 def _clean_value(value: str, kind: str) -> Any:
     v = value.strip().strip("`").strip()
     if len(v) >= 2 and v[0] == v[-1] and v[0] in "\"'":
@@ -205,7 +221,7 @@ def _clean_value(value: str, kind: str) -> Any:
                 pass
             v = v[1:-1]
         sep = "," if "," in v else (";" if ";" in v else "\n")
-        return [x.strip().strip("\"'`").strip() for x in v.split(sep) if x.strip()]
+        return [x.strip().strip("\"'`").strip() for x in split_outside_brackets(v, sep) if x.strip()]
     if kind == "bool":
         w = re.sub(r"[^a-z]", "", v.lower().split()[0]) if v.split() else ""
         if w in ("yes", "true", "y", "1"):

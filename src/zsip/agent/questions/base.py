@@ -150,7 +150,7 @@ class Question(ABC, Generic[A]):
         """
         system = self.system
         if getattr(vlm, "supports_json_schema", False):
-            system += JSON_NOTE
+            system += getattr(vlm, "schema_note", None) or JSON_NOTE
         parts: list[Any] = []
         for p in self.content:
             if isinstance(p, Picture):

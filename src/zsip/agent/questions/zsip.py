@@ -140,7 +140,7 @@ class ObserveQuestion(Question[Decision]):
         return {"vertex_x": FreeField("number", f"0 to {n:g}, one decimal", 0.0, n),
                 "vertex_y": FreeField("number", f"0 to {n:g}, one decimal", 0.0, n),
                 "vertex_z": FreeField("integer", "layer: 0 table (blue), 1 at 10 cm (black), 2 at 20 cm (green)", 0, 2),
-                "orient_x": FreeField("integer", "roll: 0 none, 1 +35 deg (towards the robot), 2 -35 deg (away)", 0, 2)}
+                "orient_x": FreeField("integer", "view: 0 straight down, 1 tilted 35 deg towards the robot's side, 2 tilted 35 deg towards the far side", 0, 2)}
 
     def pose(self, vertex_x: float, vertex_y: float, vertex_z: int, orient_x: int):
         """The cam1 pose a choice means (the world meaning of every point of this question's space)."""
