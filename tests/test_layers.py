@@ -33,14 +33,15 @@ MAY_IMPORT: dict[str, set[str]] = {
     "tasks": {"sim", "robot", "perception"},
     "oracle": {"tasks", "vlm"},  # and, of the agent, its question types only (ORACLE_MAY_IMPORT)
     "agent": {"vlm", "tasks", "perception", "robot", "sim"},
+    "lab": {"agent", "vlm", "tasks", "perception", "robot", "sim"},  # a real robot's rig, lab.yaml, calibration
     "baselines": {"agent", "oracle"},
-    "eval": {"baselines", "agent", "oracle", "vlm", "tasks", "perception", "robot", "sim"},
-    "cli": {"eval", "baselines", "agent", "oracle", "vlm", "tasks", "perception", "robot", "sim"},
+    "eval": {"baselines", "agent", "oracle", "lab", "vlm", "tasks", "perception", "robot", "sim"},
+    "cli": {"eval", "baselines", "agent", "oracle", "lab", "vlm", "tasks", "perception", "robot", "sim"},
 }
 #: what the oracle may use of the agent: the typed questions it answers
 ORACLE_MAY_IMPORT = "zsip.agent.questions"
 
-_PACKAGES = {"vlm", "sim", "robot", "perception", "tasks", "oracle", "agent", "baselines", "eval"}
+_PACKAGES = {"vlm", "sim", "robot", "perception", "tasks", "oracle", "agent", "lab", "baselines", "eval"}
 _IMPORT_CALLS = {"import_module", "__import__"}
 _REFERENCE = re.compile(r"(zsip(?:\.\w+)+):\w+(?:\.\w+)*")  # "zsip.vlm.replay:ReplayVLM"
 

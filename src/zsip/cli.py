@@ -247,6 +247,214 @@ def demo_cmd(
     typer.echo(f"report: {(folder / 'report.html').resolve()}")
 
 
+# ----------------------------------------------------------------- the real lab: ask, calibrate
+def _confirm(yes: bool):
+    """The first motion's question on the terminal, or none with --yes."""
+    if yes:
+        return None
+    return lambda message: typer.confirm(message, default=False)
+
+
+@app.command("ask")
+def ask_cmd(
+    question: str = typer.Argument(..., help="a free-form question about the table, e.g. \"What is under the red cup?\""),
+    out: Path = typer.Option(..., "--out", help="episode folder: episode.json, commands.json, images/, report.html"),
+    robot: str = typer.Option("sim", "--robot", help="sim, franka:IP, or franka (the IP from --lab)"),
+    scene: str = typer.Option(None, "--scene", help="a task's scene (e.g. task3): with --robot sim, or a --dry-run"),
+    seed: int = typer.Option(0, "--seed", help="the scene's variation"),
+    camera: str = typer.Option(None, "--camera", help="the wrist camera: realsense:SERIAL (default: lab.yaml's)"),
+    cam2: str = typer.Option(None, "--cam2", help="the fixed camera: realsense:SERIAL (default: lab.yaml's)"),
+    lab: Path = typer.Option(None, "--lab", help="lab.yaml: robot IP, camera serials, calibration files, limits"),
+    vlm: str = typer.Option("oracle", "--vlm", help="any VLM string (the oracle needs --scene)"),
+    method: str = typer.Option("zsip", "--method", help="zsip, zsip-push, zsip-grasp, zsip-observe, ..."),
+    segmenter: str = typer.Option("auto", "--segmenter", help="auto (sim for simulated frames, else grounded-sam), "
+                                  "sim, grounded-sam"),
+    max_steps: int = typer.Option(5, "--max-steps"),
+    dry_run: bool = typer.Option(False, "--dry-run", help="plan, check and translate every command, run it in the "
+                                 "twin only: nothing real moves"),
+    yes: bool = typer.Option(False, "--yes", help="do not ask before the first motion"),
+) -> None:
+    """The loop on a free-form question, on a simulated scene or a real table (no task file, no success judging)."""
+    from zsip.eval.ask import AskConfig, run_ask
+
+    if max_steps < 1:
+        raise ZsipError(f"--max-steps must be at least 1, got {max_steps}")
+    cfg = AskConfig(robot=robot, scene=scene, seed=seed, camera=camera, cam2=cam2, lab=lab, vlm=vlm, method=method,
+                    segmenter=segmenter, max_steps=max_steps, dry_run=dry_run, confirm=_confirm(yes))
+    try:
+        ep = run_ask(question, out, cfg)
+    except KeyboardInterrupt:
+        typer.echo(f"stopped by Ctrl-C: the robot was stopped; what ran is in {out / 'episode.json'}", err=True)
+        raise typer.Exit(130) from None
+    m = ep.metrics
+    typer.echo(f"{ep.query} -> {ep.answer!r} ({ep.status}, {m['n_steps']} steps, VLM {ep.vlm}, robot "
+               f"{m['rig'].get('robot')}{' dry run' if m['rig'].get('dry_run') else ''})")
+    if m.get("error"):
+        typer.echo(f"  error: {m['error']}")
+    typer.echo(f"  TL {m['tl_m']:.2f} m, {m['vlm_calls']} VLM calls, {m['wall_s']:.1f} s; wrote {out / 'episode.json'} "
+               f"and {out / 'report.html'}")
+
+
+calibrate_app = typer.Typer(no_args_is_help=True, help="Lab calibration with the table's ArUco marker.")
+app.add_typer(calibrate_app, name="calibrate")
+
+
+def _lab_marker(lab: Path | None, size: float | None, marker_id: int | None):
+    from zsip.lab.config import load_lab_config
+    from zsip.sim.world import MARKER_ID, MARKER_SIZE
+
+    cfg = load_lab_config(lab) if lab is not None else None
+    return (cfg, size or (cfg.marker.size_m if cfg else MARKER_SIZE),
+            marker_id if marker_id is not None else (cfg.marker.id if cfg else MARKER_ID))
+
+
+def _calib_path(cfg, given: Path | None, key: str) -> Path:
+    if given is not None:
+        return given
+    p = cfg.path(getattr(cfg.calibration, key)) if cfg is not None else None
+    if p is None:
+        raise ZsipError(f"which {key.replace('_', '-')} calibration? give --{key.replace('_', '-')} FILE "
+                        f"or calibration.{key} in --lab lab.yaml")
+    return p
+
+
+_ROBOT_HELP = "sim, franka:IP, or franka (the IP from --lab)"
+
+
+@calibrate_app.command("hand-eye")
+def calibrate_hand_eye_cmd(
+    out: Path = typer.Option(None, "--out", help="the YAML to write (default: calibration.hand_eye of --lab, "
+                             "else calib/hand_eye.yaml)"),
+    robot: str = typer.Option("sim", "--robot", help=_ROBOT_HELP),
+    camera: str = typer.Option(None, "--camera", help="the wrist camera: realsense:SERIAL (default: lab.yaml's)"),
+    lab: Path = typer.Option(None, "--lab", help="lab.yaml"),
+    poses: int = typer.Option(12, "--poses", help="robot poses to see the marker from"),
+    method: str = typer.Option("park", "--method", help="OpenCV's first estimate: park, tsai, horaud, andreff, "
+                               "daniilidis (then refined on the corners)"),
+    marker_size: float = typer.Option(None, "--marker-size", help="the marker's black square (m; default lab.yaml's)"),
+    marker_id: int = typer.Option(None, "--marker-id"),
+    seed: int = typer.Option(0, "--seed", help="which poses around the marker"),
+    dry_run: bool = typer.Option(False, "--dry-run", help="with --robot franka: run in the twin only"),
+    yes: bool = typer.Option(False, "--yes", help="do not ask before the first motion"),
+) -> None:
+    """The wrist camera sees the marker from N robot poses; writes T_tcp_cam, the marker's pose and the residual."""
+    import numpy as np
+
+    from zsip.lab import calibrate as cal
+    from zsip.lab.rig import build_rig
+    from zsip.perception.calibration import pose_error, save_calibration
+
+    cfg, size, mid = _lab_marker(lab, marker_size, marker_id)
+    out = out or (cfg.path(cfg.calibration.hand_eye) if cfg and cfg.calibration.hand_eye else Path("calib/hand_eye.yaml"))
+    rig = build_rig(robot, camera=camera, lab=cfg, dry_run=dry_run, confirm=_confirm(yes), calibrations=())
+    try:
+        result, _ = cal.hand_eye(rig.robot, rig.camera, size, mid, n=poses, seed=seed, method=method,
+                                 progress=typer.echo)
+        save_calibration(out, result)
+        typer.echo(cal.describe_hand_eye(result))
+        world = getattr(rig.robot, "world", None) or getattr(getattr(rig.robot, "backend", None), "world", None)
+        if world is not None and rig.info.get("cameras") in ("simulator", "twin"):  # the simulator knows the truth
+            truth = np.linalg.inv(rig.robot.tcp_pose()) @ world.camera_info("cam1").T_base_cam
+            mm, deg = pose_error(result.T_tcp_cam, truth)
+            typer.echo(f"  against the simulator's mount: {mm:.2f} mm, {deg:.3f} deg")
+        typer.echo(f"wrote {out}")
+    finally:
+        rig.close()
+
+
+@calibrate_app.command("cam2")
+def calibrate_cam2_cmd(
+    out: Path = typer.Option(None, "--out", help="the YAML to write (default: calibration.cam2 of --lab, "
+                             "else calib/cam2.yaml)"),
+    hand_eye: Path = typer.Option(None, "--hand-eye", help="the hand-eye calibration (default: lab.yaml's)"),
+    robot: str = typer.Option("sim", "--robot", help=_ROBOT_HELP),
+    camera: str = typer.Option(None, "--camera", help="the wrist camera: realsense:SERIAL"),
+    cam2: str = typer.Option(None, "--cam2", help="the fixed camera: realsense:SERIAL"),
+    lab: Path = typer.Option(None, "--lab", help="lab.yaml"),
+    marker_size: float = typer.Option(None, "--marker-size"),
+    marker_id: int = typer.Option(None, "--marker-id"),
+    shots: int = typer.Option(5, "--shots", help="cam2 images averaged"),
+    dry_run: bool = typer.Option(False, "--dry-run"),
+) -> None:
+    """cam2's pose from the marker, located by the wrist camera (hand-eye) and seen by cam2."""
+    from zsip.lab import calibrate as cal
+    from zsip.lab.rig import build_rig
+    from zsip.perception.calibration import load_calibration, pose_error, save_calibration
+
+    cfg, size, mid = _lab_marker(lab, marker_size, marker_id)
+    he = load_calibration(_calib_path(cfg, hand_eye, "hand_eye"), "hand_eye")
+    out = out or (cfg.path(cfg.calibration.cam2) if cfg and cfg.calibration.cam2 else Path("calib/cam2.yaml"))
+    rig = build_rig(robot, camera=camera, cam2=cam2, lab=cfg, dry_run=dry_run, calibrations=("hand_eye",))
+    try:
+        if rig.cam2 is None:
+            raise ZsipError("no cam2: give --cam2 realsense:SERIAL or cameras.cam2 in lab.yaml")
+        result = cal.cam2(rig.robot, rig.camera, rig.cam2, he["T_tcp_cam"], size, mid, shots)
+        save_calibration(out, result)
+        p = result.T_base_cam[:3, 3]
+        typer.echo(f"cam2 at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m; residual {result.reprojection_px:.2f} px RMS over "
+                   f"{result.n_views} images")
+        if rig.info.get("cameras") in ("simulator", "twin"):
+            mm, deg = pose_error(result.T_base_cam, rig.cam2.capture().camera.T_base_cam)
+            typer.echo(f"  against the simulator's cam2: {mm:.1f} mm, {deg:.2f} deg")
+        typer.echo(f"wrote {out}")
+    finally:
+        rig.close()
+
+
+@calibrate_app.command("check")
+def calibrate_check_cmd(
+    which: str = typer.Option("wrist", "--which", help="wrist or cam2"),
+    hand_eye: Path = typer.Option(None, "--hand-eye", help="the hand-eye calibration (default: lab.yaml's)"),
+    cam2_calibration: Path = typer.Option(None, "--cam2-calibration", help="cam2's (default: lab.yaml's)"),
+    robot: str = typer.Option("sim", "--robot", help=_ROBOT_HELP),
+    camera: str = typer.Option(None, "--camera", help="the wrist camera: realsense:SERIAL"),
+    cam2: str = typer.Option(None, "--cam2", help="the fixed camera: realsense:SERIAL"),
+    lab: Path = typer.Option(None, "--lab", help="lab.yaml"),
+    poses: int = typer.Option(3, "--poses", help="wrist: new poses to check from, besides the current one"),
+    marker_size: float = typer.Option(None, "--marker-size"),
+    marker_id: int = typer.Option(None, "--marker-id"),
+    dry_run: bool = typer.Option(False, "--dry-run"),
+    yes: bool = typer.Option(False, "--yes", help="do not ask before the first motion"),
+) -> None:
+    """Project the marker's corners with the calibration and report the pixel error against the image."""
+    import numpy as np
+
+    from zsip.lab import calibrate as cal
+    from zsip.lab.rig import build_rig
+    from zsip.perception.calibration import load_calibration
+
+    if which not in ("wrist", "cam2"):
+        raise ZsipError(f"--which must be wrist or cam2, got {which!r}")
+    cfg, size, mid = _lab_marker(lab, marker_size, marker_id)
+    he = load_calibration(_calib_path(cfg, hand_eye, "hand_eye"), "hand_eye")
+    kw = {"T_tcp_cam": he["T_tcp_cam"]}
+    if which == "cam2":
+        kw = {"T_base_cam": load_calibration(_calib_path(cfg, cam2_calibration, "cam2"), "fixed_camera")["T_base_cam"]}
+    rig = build_rig(robot, camera=camera, cam2=cam2, lab=cfg, dry_run=dry_run, confirm=_confirm(yes),
+                    calibrations=("hand_eye",))
+    try:
+        cam = rig.camera if which == "wrist" else rig.cam2
+        if cam is None:
+            raise ZsipError("no cam2: give --cam2 realsense:SERIAL or cameras.cam2 in lab.yaml")
+        results = cal.check(rig.robot, cam, he["T_base_marker"], size, mid, poses=poses if which == "wrist" else 0,
+                            **kw)
+        for k, r in enumerate(results):
+            typer.echo(f"view {k}: mean {r.mean_px:.2f} px, max {r.max_px:.2f} px")
+        worst = max(r.max_px for r in results)
+        typer.echo(f"{which}: {len(results)} views, mean {np.mean([r.mean_px for r in results]):.2f} px, "
+                   f"worst corner {worst:.2f} px")
+    finally:
+        rig.close()
+
+
+@calibrate_app.command("example-config")
+def calibrate_example_cmd(out: Path = typer.Argument(Path("lab.yaml"), help="where to write it")) -> None:
+    """Write a lab.yaml with every field and its default, commented."""
+    from zsip.lab.config import write_example
+
+    typer.echo(f"wrote {write_example(out)}")
+
+
 def main() -> None:
     """Entry point: library errors and file-system errors become one plain line, not a traceback."""
     try:

@@ -26,6 +26,9 @@ EXTRA_OF: dict[str, str] = {
     "sentence_transformers": "rag",
     "ray": "ray",
     "rapidocr_onnxruntime": "dev",  # OCR for the legibility and visibility checks
+    "pyrealsense2": "lab",  # Intel RealSense cameras (and the SDK's software device in the tests)
+    "franky": "lab",  # franky-control: the real Franka through libfranka
+    "yaml": "lab",  # lab.yaml and the calibration files
 }
 
 

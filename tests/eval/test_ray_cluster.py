@@ -114,6 +114,7 @@ class LocalCluster:
 
     def start_node(self, name: str) -> None:
         tmp = tempfile.mkdtemp(prefix=f"zsip-ray-{name}-", dir="/tmp")  # short: Ray's socket paths live in it
+        (Path(tmp) / "scratch").mkdir()  # the episodes' temporary folders (a lost node's stay): removed with tmp
         common = ["start", "--block", "--node-ip-address", "127.0.0.1", "--num-cpus", "1", "--temp-dir", tmp,
                   "--object-store-memory", str(100 * 2**20), "--disable-usage-stats",
                   "--dashboard-agent-listen-port", str(free_port()), "--metrics-export-port", str(free_port())]
@@ -123,6 +124,7 @@ class LocalCluster:
         else:
             cmd = RAY_KEEP_LOOPBACK + common + ["--address", self.address]
             env = {k: v for k, v in self.env.items() if k not in LOOPBACK}
+        env["TMPDIR"] = f"{tmp}/scratch"
         log = open(self.logs / f"ray-{name}.log", "w")  # noqa: SIM115 - the node writes it while it runs
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
         self.nodes[name] = (proc, tmp)

@@ -146,17 +146,22 @@ class NameSegmenter:
 
 
 # ------------------------------------------------------------------ one scene
-class _Bench:
-    """A scene, its robot and its initial state; runs one action from that state and measures it."""
+class ChoiceBench:
+    """A scene, its robot and its initial state: builds a handler's question, runs one option from that state.
 
-    def __init__(self, task: str, seed: int, config: SweepConfig):
+    ``question(kind, target)`` is what ZS-IP's handler would ask about
+    ``target`` (an object's name); ``run(record, action)`` executes an
+    option's action from a fresh copy of the start and fills the record.
+    """
+
+    def __init__(self, task: str, seed: int = 0, config: SweepConfig | None = None):
         import mujoco
 
         from zsip.robot.mujoco_robot import MujocoRobot
         from zsip.tasks import build_scene
         from zsip.tasks.visibility import goal_visibility
 
-        self.task, self.seed, self.config = task, seed, config
+        self.task, self.seed, self.config = task, seed, config or SweepConfig()
         self.scene = build_scene(task, seed)
         self.world = self.scene.world
         self.robot = MujocoRobot(self.world)
@@ -189,6 +194,21 @@ class _Bench:
         cfg = PolicyConfig(both_directions=self.config.both_directions)
         return PlanStep(vlm=None, segmenter=NameSegmenter(), config=cfg, analysis=analysis, obs=self.obs,
                         memory=None, query=self.scene.task.query, t=0)
+
+    def question(self, kind: str, target: str | None = None):
+        """ZS-IP's question of ``kind`` about ``target`` from the home image: ``(question, label)``.
+
+        Raises the handler's :class:`~zsip.agent.policy.PolicyError` (or a
+        ``ValueError``) when it offers nothing.
+        """
+        from zsip.agent.policy import ZSIP_HANDLERS
+
+        handler = next(h for h in ZSIP_HANDLERS if h.kind == kind)()
+        q, _, label = handler.question(self.step(kind, target))
+        return q, label
+
+    def record(self, kind: str, target: str | None, option: str) -> ChoiceRecord:
+        return ChoiceRecord(self.task, self.seed, kind, target, option)
 
     def run(self, rec: ChoiceRecord, action) -> ChoiceRecord:
         """Execute ``action`` from the initial state and fill ``rec`` with what happened."""
@@ -350,18 +370,16 @@ def free_place_cells(question, frame, mask, n: int) -> list[tuple[float, float]]
 def sweep_unit(task: str, seed: int, primitive: str, config: SweepConfig | None = None) -> list[ChoiceRecord]:
     """Every option of ``primitive`` for every object of ``task``/``seed``, each executed from the start state."""
     import zsip  # noqa: F401  (chooses the OpenGL back end before MuJoCo loads)
-    from zsip.agent.policy import ZSIP_HANDLERS
     from zsip.errors import ZsipError
     from zsip.types import Lift, MoveCamera, PickPlace
 
     config = config or SweepConfig()
-    bench = _Bench(task, seed, config)
-    handler = next(h for h in ZSIP_HANDLERS if h.kind == primitive)()
+    bench = ChoiceBench(task, seed, config)
     out: list[ChoiceRecord] = []
     try:
         if primitive == "observe":
             try:
-                q, _, _ = handler.question(bench.step("observe", None))
+                q, _ = bench.question("observe", None)
             except (ZsipError, ValueError) as exc:
                 return [_not_offered(task, seed, primitive, None, str(exc))]
             n = q.cube.grid.spec.cells
@@ -379,7 +397,7 @@ def sweep_unit(task: str, seed: int, primitive: str, config: SweepConfig | None 
             return out
         for name in bench.world.objects:
             try:
-                q, _, label = handler.question(bench.step(primitive, name))
+                q, label = bench.question(primitive, name)
             except (ZsipError, ValueError) as exc:
                 out.append(_not_offered(task, seed, primitive, name, str(exc)))
                 continue
@@ -496,8 +514,8 @@ def table(records: Iterable[ChoiceRecord]) -> str:
     """The sweep as a Markdown table per task and primitive, then the totals and what was not offered."""
     records = list(records)
     rows = summarise(records)
-    lines = ["| task | primitive | offered | executed | succeeded | failed (cause: n) | moved target | "
-             "others moved, mean / max (m) | goal revealed |",
+    lines = [("| task | primitive | offered | executed | succeeded | failed (cause: n) | moved target | "
+              "others moved, mean / max (m) | goal revealed |"),
              "| --- | --- | ---: | ---: | ---: | --- | ---: | --- | ---: |"]
     for r in rows:
         fails = ", ".join(f"{k}: {v}" for k, v in sorted(r["failures"].items())) or "–"
@@ -516,5 +534,5 @@ def table(records: Iterable[ChoiceRecord]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["AXIS_TOLERANCE_M", "ChoiceRecord", "NameSegmenter", "PLACE_TOLERANCE_M", "PRIMITIVES", "SweepConfig",
-           "free_place_cells", "summarise", "sweep", "sweep_unit", "table", "totals"]
+__all__ = ["AXIS_TOLERANCE_M", "PLACE_TOLERANCE_M", "PRIMITIVES", "ChoiceBench", "ChoiceRecord", "NameSegmenter",
+           "SweepConfig", "free_place_cells", "summarise", "sweep", "sweep_unit", "table", "totals"]

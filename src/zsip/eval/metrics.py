@@ -7,6 +7,9 @@
   the task's annotated goal point, over the trials that acted.
 * OSR — oracle success rate: the share of trials that stopped within ``OSR_MARGIN_M`` (0.1 m) of
   the goal point (``oracle_hit``).
+* Disturbance — how far the objects the task's annotation does not act on
+  moved (:func:`disturbance`): ``dist`` the mean over trials of their summed
+  displacement, ``dist_max`` the largest single one (m).
 
 A row is a dict with ``success`` and ``metrics`` (``tl_m``, ``pe_m``,
 ``oracle_hit``), as ``episode.json`` and ``results.jsonl`` hold them; a row
@@ -105,6 +108,10 @@ def summarise(rows: Iterable[dict]) -> dict:
     tls = [float((r.get("metrics") or {}).get("tl_m") or 0.0) for r in ok]
     pe = [float(r["metrics"]["pe_m"]) for r in rows if (r.get("metrics") or {}).get("pe_m") is not None]
     hits = [bool((r.get("metrics") or {}).get("oracle_hit")) for r in rows]
+    dist = [float(r["metrics"]["disturbance_sum_m"]) for r in rows
+            if (r.get("metrics") or {}).get("disturbance_sum_m") is not None]
+    dist_max = [float(r["metrics"]["disturbance_max_m"]) for r in rows
+                if (r.get("metrics") or {}).get("disturbance_max_m") is not None]
     return {
         "n": n,
         "sr": len(ok) / n,
@@ -112,4 +119,6 @@ def summarise(rows: Iterable[dict]) -> dict:
         "tls": mean(tls) if tls else None,
         "pe": mean(pe) if pe else None,
         "osr": sum(hits) / n,
+        "dist": mean(dist) if dist else None,  # mean over episodes of the summed displacement of non-targets (m)
+        "dist_max": max(dist_max) if dist_max else None,  # the largest single non-target displacement (m)
     }

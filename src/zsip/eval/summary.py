@@ -128,6 +128,18 @@ def summary_tables(rows: list[dict]) -> str:
                      f"{_fmt(s['sr'], 1)} / {_fmt(s['tl'])} / {_fmt(s['tls'])} / {_fmt(s['pe'])} / {_fmt(s['osr'], 1)}"
                      for s in r["cells"]]
             out.append(f"| {r['method']} | {r['vlm']} | {r['answered_by']} | " + " | ".join(cells) + " |")
+    if d["sr_rows"]:  # the field's third measure beside accuracy and interactions (issue 13)
+        out += ["", "## Disturbance of non-target objects", "",
+                ("Mean over trials of how far the objects the task's annotation leaves alone moved in all (m), "
+                 "and the largest single move."), "",
+                "| Method | VLM | " + " | ".join(f"Task {t['roman']} mean / max" for t in tasks) + " |",
+                "|---|---|" + "---|" * len(tasks)]
+        groups = _group(rows)
+        for r in d["sr_rows"]:
+            stats = [summarise(groups.get((t["id"], r["method"], r["vlm"]), [])) for t in tasks]
+            out.append(f"| {r['method']} | {r['vlm']} | "
+                       + " | ".join("–" if not s["n"] else f"{_fmt(s.get('dist'), 3)} / {_fmt(s.get('dist_max'), 3)}"
+                                    for s in stats) + " |")
     if d["crashed"]:
         out += ["", f"## Episodes that crashed ({len(d['crashed'])})", ""]
         out += [f"- {r['task']} / {r['method']} / {r['vlm']} / seed {r['seed']}: {r['error']}" for r in d["crashed"]]
@@ -142,11 +154,13 @@ def write_summary(rows: list[dict], out: Path) -> list[Path]:
     csv_path = out / "summary.csv"
     with open(csv_path, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["task", "method", "vlm", "n", "sr", "tl_m", "tls_m", "pe_m", "osr", "answered_by"])
+        w.writerow(["task", "method", "vlm", "n", "sr", "tl_m", "tls_m", "pe_m", "osr", "disturbance_sum_m",
+                    "disturbance_max_m", "answered_by"])
         for (t, m, v), rs in sorted(_group(rows).items()):
             s = summarise(rs)
-            w.writerow([t, m, v, s["n"], *(None if s[k] is None else round(s[k], 4)
-                                           for k in ("sr", "tl", "tls", "pe", "osr")), answered_by(v)])
+            w.writerow([t, m, v, s["n"], *(None if s.get(k) is None else round(s[k], 4)
+                                           for k in ("sr", "tl", "tls", "pe", "osr", "dist", "dist_max")),
+                        answered_by(v)])
     written = [md, csv_path]
     png = plot_success(rows, out / "success_per_task.png")
     if png:

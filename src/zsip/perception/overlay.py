@@ -125,14 +125,15 @@ class PlateStyle:
     border: tuple
     border_px: int = 2
     alpha: float = 1.0
+    pad: float = 0.45  # the text's side margin, in cap heights
 
 
 STYLES: dict[str, PlateStyle] = {
     "push_start": PlateStyle((255, 255, 255), (0, 0, 0), P_COLOUR),
     "push_end": PlateStyle((18, 30, 86), (255, 255, 255), D_COLOUR),
     "keypoint": PlateStyle((255, 238, 130), (0, 0, 0), KEY_COLOUR),
-    "grid": PlateStyle((255, 255, 255), (0, 0, 0), (40, 40, 40), 1, 0.9),
-    "cube": PlateStyle((255, 255, 255), (0, 0, 0), ObserveCube.LAYER_COLOURS[0], 2, 0.9),
+    "grid": PlateStyle((255, 255, 255), (0, 0, 0), (40, 40, 40), 1, 0.9, 0.3),  # narrow: a vertex every ~78 px
+    "cube": PlateStyle((255, 255, 255), (0, 0, 0), ObserveCube.LAYER_COLOURS[0], 2, 0.9, 0.3),
     "tile": PlateStyle((28, 28, 28), (255, 240, 140), (255, 230, 80), 1, 0.92),
     "pivot": PlateStyle((255, 255, 255), (0, 0, 0), (30, 30, 30)),
 }
@@ -152,7 +153,7 @@ def plate(text: str, plate_style: PlateStyle, cap: int) -> np.ndarray:
     x0, y0, x1, y1 = font.getbbox(text)
     top, bottom = min(y0, cap_top), max(y1, base)
     b = plate_style.border_px
-    px, py = max(4, round(0.45 * cap)), max(2, round(0.2 * cap))
+    px, py = max(3, round(plate_style.pad * cap)), max(2, round(0.2 * cap))
     h = (bottom - top) + 2 * (py + b)
     w = max((x1 - x0) + 2 * (px + b), round(1.6 * h))  # never square: a boxed digit reads as a glyph in a box
     px = (w - (x1 - x0)) // 2 - b
@@ -665,7 +666,7 @@ class Canvas:
         c = subpixel(p)
         cv2.circle(self.out, c, int(round((r + 1) * 16)), CASING, -1, cv2.LINE_AA, shift=4)
         cv2.circle(self.out, c, int(round(r * 16)), colour, -1, cv2.LINE_AA, shift=4)
-        e = r + 1.5
+        e = r + 1.0
         box = (p[0] - e, p[1] - e, p[0] + e, p[1] + e)
         self.add_mark(box)
         return box
@@ -895,7 +896,7 @@ def draw_grid(rgb: np.ndarray, grid: TableGrid, step: float = 1.0, labels: bool 
     for (gx, gy), p in zip(verts, _grid_pixels(grid, verts)):
         if np.all(np.isfinite(p)) and 0 <= p[0] < cv.w and 0 <= p[1] < cv.h:
             box = cv.small_dot(p, r, GRID_COLOUR)
-            cv.label(grid_label(gx, gy), p, "grid", "grid", mark_r=r + cv.px(4), mark_box=box, prefer=_VERTEX_SIDE,
+            cv.label(grid_label(gx, gy), p, "grid", "grid", mark_r=r + cv.px(3), mark_box=box, prefer=_VERTEX_SIDE,
                      prefer_weight=1.5, optional=True, max_dist=1.0 * cv.cap, tick=True, rim=r + 1, max_turn_deg=45)
     return cv.finish()
 

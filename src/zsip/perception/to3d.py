@@ -120,6 +120,7 @@ class PushPlan:
 #: the closed fingers side by side, the pusher: half-extents along the push and across it
 PUSHER_HALF_M = (FINGER_HALF_WIDTH_M, FINGER_DEPTH_M)
 MIN_PUSH_CLEARANCE_M = 0.015  # P no nearer the target than this (the pusher's half-depth and a margin)
+MAX_PUSH_BACK_M = 0.03  # nor further back along the line than this beyond where it was drawn
 
 
 def _pusher_blocked(cloud: _Cloud, start, d, z: float) -> str:
@@ -137,7 +138,7 @@ def _pusher_blocked(cloud: _Cloud, start, d, z: float) -> str:
         high = pts[:, 2]
         if (fingers & (high > limit)).any():
             return f"the fingers would come down on {what} ({100 * float(high[fingers & (high > limit)].max()):.1f} cm high)"
-        if what != "the target" and (hand & (high > z - PALM_BELOW_TCP_M - 0.003)).any():  # it goes on into the target
+        if (hand & (high > z - PALM_BELOW_TCP_M - 0.003)).any():
             return f"the hand would come down on {what} ({100 * float(high[hand].max()):.1f} cm high)"
     return ""
 
@@ -147,9 +148,11 @@ def plan_push(line, frame: Frame, mask: np.ndarray, obj: str | None = None) -> P
 
     The closed fingers (and the hand above them) come straight down at P:
     nothing there may stand higher than the fingertips (from depth, the
-    target included). Where something does, P slides along the line towards
-    the target, no nearer than :data:`MIN_PUSH_CLEARANCE_M`; where no place is
-    free, the plan is not ``ok`` and says why.
+    target included; nothing under the hand higher than the hand). Where
+    something does, P slides along the line to the nearest free place, towards
+    the target (no nearer than :data:`MIN_PUSH_CLEARANCE_M`) or back (at most
+    :data:`MAX_PUSH_BACK_M`); where no place is free, the plan is not ``ok``
+    and says why.
     """
     push = push_to_3d(line.start, line.end, frame, mask, obj)
     start, end = np.asarray(push.start, float), np.asarray(push.end, float)
@@ -162,13 +165,15 @@ def plan_push(line, frame: Frame, mask: np.ndarray, obj: str | None = None) -> P
         return PushPlan(True, push, tuple(line.start))
     contact = point_on_plane(line.contact, frame.camera, z) if getattr(line, "contact", None) is not None else start
     room = float((np.asarray(contact)[:2] - start[:2]) @ d)  # from P forward to where the line meets the target
-    for ahead in np.arange(0.0025, max(room - MIN_PUSH_CLEARANCE_M, 0.0) + 1e-9, 0.0025):
+    ahead = list(np.arange(0.0025, max(room - MIN_PUSH_CLEARANCE_M, 0.0) + 1e-9, 0.0025))
+    back = list(-np.arange(0.0025, MAX_PUSH_BACK_M + 1e-9, 0.0025))
+    for shift in sorted(ahead + back, key=abs):  # the nearest free place on the line, either way
         p = start.copy()
-        p[:2] += d * ahead
+        p[:2] += d * shift
         if not _pusher_blocked(cloud, p, d, z):
             px = frame.camera.project(p[None])[0]
             moved = replace(push, start=tuple(float(v) for v in p))
-            return PushPlan(True, moved, (float(px[0]), float(px[1])), float(ahead))
+            return PushPlan(True, moved, (float(px[0]), float(px[1])), float(abs(shift)))
     return PushPlan(False, push, tuple(line.start), 0.0, why)
 
 
@@ -257,7 +262,7 @@ def _edge_normal_ok(mask, normals, px, direction_px, max_deg: float) -> bool:
     p = np.asarray(px, float)
     last = None
     for _ in range(400):
-        x, y = int(round(p[0])), int(round(p[1]))
+        x, y = round(p[0]), round(p[1])
         if not (0 <= x < w and 0 <= y < h):
             break
         if mask[y, x]:

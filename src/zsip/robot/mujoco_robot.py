@@ -361,8 +361,9 @@ class MujocoRobot:
                 continue
             res = self._ik(pose_matrix(pos, R), "cam1_site")
             if not res.ok:
-                first = first or (Failure.UNREACHABLE, f"no joint solution puts the camera at {_fmt(pos)} (best "
-                                  f"{res.position_error * 1000:.0f} mm, {res.angle_error_deg:.0f} deg off)")
+                first = first or (Failure.UNREACHABLE, (f"no joint solution puts the camera at {_fmt(pos)} (best "
+                                                        f"{res.position_error * 1000:.0f} mm, "
+                                                        f"{res.angle_error_deg:.0f} deg off)"))
                 continue
             target = (slide, pos, res.q)
             break
@@ -438,8 +439,8 @@ class MujocoRobot:
             self._line(grasp + [0, 0, APPROACH], R, MOVE_SPEED)
             if one:
                 self._note(dict.fromkeys(t for _, t in one))
-                return (Failure.GRASP_FAILED, f"only the {one[0][0]} touched {one[0][1]} at {_fmt(grasp)}: the "
-                        "other closed on air", R, grasp[2])
+                why = f"only the {one[0][0]} touched {one[0][1]} at {_fmt(grasp)}: the other closed on air"
+                return Failure.GRASP_FAILED, why, R, grasp[2]
             return Failure.GRASP_FAILED, f"the fingers closed on nothing at {_fmt(grasp)}", R, grasp[2]
         z0 = float(self.data.body(body).xpos[2])
         b = self.data.body(body)
