@@ -20,9 +20,10 @@ from types import SimpleNamespace
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root, for tests.tasks.answer_set
 
-from tests.tasks.answer_set import ANSWERS  # noqa: E402
-from zsip.tasks import get_task  # noqa: E402
-from zsip.tasks.grading import VERDICTS  # noqa: E402
+from tests.tasks.answer_set import ANSWERS
+
+from zsip.tasks import get_task
+from zsip.tasks.grading import VERDICTS
 
 
 def grade_all(entries=ANSWERS):

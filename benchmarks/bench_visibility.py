@@ -21,8 +21,7 @@ from unittest import mock
 import zsip  # noqa: F401  (chooses the OpenGL back end before MuJoCo loads)
 from zsip.baselines.expert import run_expert
 from zsip.eval.episode import EpisodeConfig, run_episode
-from zsip.tasks import build_scene, registry
-from zsip.tasks import visibility
+from zsip.tasks import build_scene, registry, visibility
 
 
 def _old_test(goal, images):

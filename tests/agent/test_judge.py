@@ -3,8 +3,8 @@
 import json
 
 import pytest
-
 from tests.vlm.vlmtest import OpenAICompat, Reply, ScriptedServer
+
 from zsip.agent.judge import judge_answer, judge_prompt, make_judge
 from zsip.errors import ZsipError
 from zsip.eval.episode import EpisodeConfig, run_episode
@@ -85,3 +85,18 @@ def test_an_episode_with_a_model_judge_records_both_verdicts_and_which_decided(s
 def test_the_oracle_is_no_judge():
     with pytest.raises(ZsipError, match="cannot judge"):
         make_judge("oracle")
+
+
+def test_zsip_judge_with_a_model_judge_prints_both_verdicts(server):
+    import os
+    import subprocess
+    import sys
+
+    srv = server([verdict_reply("wrong", "Binder clips are not paper clips.")])
+    env = {**os.environ, "NO_PROXY": "127.0.0.1,localhost", "no_proxy": "127.0.0.1,localhost"}
+    out = subprocess.run([sys.executable, "-m", "zsip.cli", "judge", "task1", "binder clips", "--judge", spec(srv),
+                          "--json"], capture_output=True, text=True, timeout=300, env=env, check=False)
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data["verdict"] == "wrong" and data["grader"].startswith("model:") and data["reason"].startswith("Binder")
+    assert data["verdicts"]["rules"]["verdict"] == "wrong" and data["verdicts"]["model"]["verdict"] == "wrong"

@@ -6,7 +6,6 @@ import sys
 
 import pytest
 
-from tests import legibility_gaps
 from zsip.baselines.expert import run_expert
 from zsip.eval.episode import EpisodeConfig, run_episode
 from zsip.eval.metrics import OSR_MARGIN_M
@@ -15,7 +14,7 @@ from zsip.types import EpisodeOutcome
 
 
 @pytest.mark.parametrize("seed", (0, 5))
-@pytest.mark.parametrize("tid", legibility_gaps.tasks(registry()))  # Task VIII: its goal is never legible today
+@pytest.mark.parametrize("tid", list(registry()))
 def test_expert_solves_the_task(tid, seed):
     ep = run_episode(tid, seed, None, EpisodeConfig(method="expert"))
     assert ep.success, (ep.status, [s.outcome for s in ep.steps])

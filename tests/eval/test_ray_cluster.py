@@ -17,6 +17,7 @@ the worker node's ``ray start`` runs with that one rewrite turned off.
 from __future__ import annotations
 
 import collections
+import ctypes
 import json
 import os
 import shutil
@@ -35,6 +36,7 @@ from zsip.eval.bench import BenchConfig, read_results, run_bench
 from zsip.eval.ray_executor import ray_address
 
 pytest.importorskip("ray")
+linux = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="finds a node's processes in /proc")
 
 RAY = [str(Path(sys.executable).with_name("ray"))]  # the `ray` command of this environment
 #: the worker node's `ray start`, keeping the head's 127.0.0.1 address as given (see the module's docstring)
@@ -59,6 +61,15 @@ while True:
     time.sleep(0.2)
 print(json.dumps({n["NodeID"]: n["ObjectStoreSocketName"] for n in nodes}))
 """
+
+
+_PRCTL = ctypes.CDLL(None).prctl if sys.platform.startswith("linux") else None
+
+
+def die_with_this_process() -> None:
+    """In a child before it runs: SIGTERM when the test's process dies, however it dies (prctl PR_SET_PDEATHSIG,
+    as Ray does for its own processes; the function is looked up before the fork)."""
+    _PRCTL(1, signal.SIGTERM)
 
 
 def free_port() -> int:
@@ -111,6 +122,7 @@ class LocalCluster:
         self.env = os.environ | LOOPBACK | {"RAY_USAGE_STATS_ENABLED": "0"}
         self.nodes: dict[str, tuple[subprocess.Popen, str]] = {}  # name -> (process, temp dir)
         self.drivers: list[subprocess.Popen] = []
+        self.files: list = []  # the logs the processes write into
 
     def start_node(self, name: str) -> None:
         tmp = tempfile.mkdtemp(prefix=f"zsip-ray-{name}-", dir="/tmp")  # short: Ray's socket paths live in it
@@ -126,7 +138,9 @@ class LocalCluster:
             env = {k: v for k, v in self.env.items() if k not in LOOPBACK}
         env["TMPDIR"] = f"{tmp}/scratch"
         log = open(self.logs / f"ray-{name}.log", "w")  # noqa: SIM115 - the node writes it while it runs
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        self.files.append(log)
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True,
+                                preexec_fn=die_with_this_process)  # noqa: PLW1509
         self.nodes[name] = (proc, tmp)
         deadline = time.monotonic() + 90
         while "Ray runtime started" not in self.log(name):
@@ -150,8 +164,10 @@ class LocalCluster:
     def sweep(self, out: Path, *extra: str, env: dict | None = None) -> subprocess.Popen:
         """``zsip bench`` against the cluster, in the background; its output in ``out``.log."""
         log = open(f"{out}.log", "w")  # noqa: SIM115
+        self.files.append(log)
         proc = subprocess.Popen([sys.executable, "-m", "zsip.cli", "bench", "--out", str(out), *SWEEP, *extra],
-                                stdout=log, stderr=subprocess.STDOUT, env=env or self.env, start_new_session=True)
+                                stdout=log, stderr=subprocess.STDOUT, env=env or self.env, start_new_session=True,
+                                preexec_fn=die_with_this_process)  # noqa: PLW1509
         self.drivers.append(proc)
         return proc
 
@@ -166,6 +182,8 @@ class LocalCluster:
             proc, tmp = self.nodes[name]
             stop(proc)
             shutil.rmtree(tmp, ignore_errors=True)
+        for f in self.files:
+            f.close()
 
 
 @pytest.fixture
@@ -199,6 +217,7 @@ def assert_each_episode_once(out: Path) -> list[dict]:
 
 
 @pytest.mark.slow
+@linux
 def test_a_sweep_runs_on_both_nodes_and_survives_losing_one(cluster, tmp_path):
     ids = cluster.node_ids()
 

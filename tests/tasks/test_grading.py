@@ -8,8 +8,8 @@ from collections import Counter
 from types import SimpleNamespace
 
 import pytest
-
 from tests.tasks.answer_set import ANSWERS
+
 from zsip.tasks import build_scene, get_task, registry
 from zsip.tasks.grading import VERDICTS
 
@@ -98,7 +98,8 @@ def test_answer_matches_is_the_rule_grader_saying_correct():
 
 
 def zsip(*args):
-    return subprocess.run([sys.executable, "-m", "zsip.cli", *args], capture_output=True, text=True, timeout=300)
+    return subprocess.run([sys.executable, "-m", "zsip.cli", *args], capture_output=True, text=True, timeout=300,
+                          check=False)
 
 
 def test_zsip_judge_prints_the_verdict_with_its_reason():

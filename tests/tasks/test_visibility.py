@@ -4,7 +4,6 @@ answers only then."""
 import numpy as np
 import pytest
 
-from tests import legibility_gaps
 from zsip.agent.analyser import analyser_question
 from zsip.agent.memory import Memory
 from zsip.agent.questions import ask
@@ -21,7 +20,7 @@ from zsip.types import MoveCamera, PickPlace
 ANSWER_TASKS = [t for t, cls in registry().items() if t.startswith("task") and cls.judged_on == "answer"]
 
 
-@pytest.mark.parametrize("tid", legibility_gaps.tasks(ANSWER_TASKS))
+@pytest.mark.parametrize("tid", ANSWER_TASKS)
 def test_hidden_at_start_and_visible_as_a_reader_sees_it_after_the_expert(tid):
     scene = build_scene(tid, 3)
     goal = scene.goal

@@ -8,7 +8,8 @@ VII's lift after a push) is resolved against the world when its step runs
 (:func:`zsip.tasks.base.resolve`: the object's centre where it came to rest,
 across its narrower side). After the last step the goal is checked with the
 shared visibility test: cam1 from home (or from where the camera was moved
-to, for an observe step), cam2 in the image it took while the object was held
+to, for an observe step) with the zoomed view a method's analyser would get
+after that step, cam2 in the image it took while the object was held
 (judged at that instant, :func:`~zsip.tasks.visibility.goal_visibility`).
 A task judged on its state (Task V) is judged on the world at the end.
 
@@ -21,8 +22,8 @@ from __future__ import annotations
 import time
 
 from zsip.baselines.methods import Method, register_method
-from zsip.robot.base import MotionResult
 from zsip.perception.zoom import region_box, union, zoom
+from zsip.robot.base import MotionResult
 from zsip.robot.mujoco_robot import MujocoRobot
 from zsip.tasks.base import Scene, resolve
 from zsip.tasks.visibility import Visibility, goal_visibility
@@ -84,14 +85,19 @@ def _verdict(scene: Scene, obs: Observation, cam2: Frame | None, start: Frame) -
 
     cam1 is judged with the zoomed view a method's analyser gets after an
     action (:mod:`zsip.agent.loop`): the native image around where the moved
-    objects were and are.
+    objects were and are, or, after a camera move, around the image centre
+    (where the camera was aimed).
     """
     task = scene.task
     if task.judged_on == "state":
         return bool(scene.evaluate(None)), None
     if task.goal.camera == "cam1":
-        moved = scene.annotation.moved
-        box = union(*(region_box(f.mask(n)) for f in (start, obs.cam1) for n in moved))
+        if scene.annotation.steps[-1].kind == "observe":
+            h, w = obs.cam1.rgb.shape[:2]
+            box = (w / 3, h / 3, 2 * w / 3, 2 * h / 3)
+        else:
+            moved = scene.annotation.moved
+            box = union(*(region_box(f.mask(n)) for f in (start, obs.cam1) for n in moved))
         views = [zoom(obs.detail, obs.cam1, box)] if box is not None and obs.detail is not None else []
         vis = goal_visibility(scene.world, scene.goal, obs.cam1, views=views)
         return vis.visible, vis

@@ -116,7 +116,7 @@ class TileGrid:
         return [float(np.linalg.norm(np.asarray(self.centre(n)) - p)) for n in self.names()]
 
 
-def tiles_onto(cv: Canvas, tiles: TileGrid, priority: int = 1) -> None:
+def tiles_onto(cv: Canvas, tiles: TileGrid, priority: int = 0) -> None:
     """The tile grid's lines on ``cv`` and each tile's name inside its tile, top-left where it is free."""
     h, w = cv.h, cv.w
     for i in range(1, len(tiles.columns)):
@@ -165,8 +165,8 @@ def mark(rgb: np.ndarray, mask: np.ndarray) -> MokaMarks:
     except ValueError as exc:
         raise PolicyError(f"no keypoints on the target: {exc}") from exc
     cv = Canvas(rgb, mask)  # one placement for the tile names and the keypoint labels together
-    tiles_onto(cv, tiles)
-    keypoints_onto(cv, kps, mask)
+    tiles_onto(cv, tiles)  # tile names first: each must stay in its tile; keypoint labels can move, with leaders
+    keypoints_onto(cv, kps, mask, priority=1)
     return MokaMarks(cv.finish(), tiles, kps, np.asarray(mask, bool))
 
 

@@ -12,7 +12,8 @@ a real table. ``status`` is the loop's (``resolved``, ``max_steps``,
 ``vlm_error``) or ``robot_error`` (the robot could not be reached or refused
 to start), ``not_enabled`` (the first motion was not confirmed) or
 ``stopped`` (Ctrl-C: the robot was stopped, the record written, and the
-interrupt goes on).
+interrupt goes on). A Franka (or its dry run) is first sent home, where the
+paper's images are taken: that is the motion the operator confirms.
 """
 
 from __future__ import annotations
@@ -85,6 +86,10 @@ def run_ask(question: str, out: Path, config: AskConfig | None = None) -> Episod
         agent = Agent(rig.robot, vlm, rig.segmenter, agent_cfg, save_image=writer.save_rgb, on_step=step_done)
         error = None
         try:
+            if rig.info.get("robot") != "sim":  # a real arm starts wherever it was left: the paper's images are from home
+                home = rig.robot.home()
+                if not home.ok:
+                    raise ZsipError(f"the robot could not go home before the first image: {home.reason}")
             result = agent.run(ep.query)
             ep.status, ep.answer, ep.steps = result.status, result.answer, list(result.steps)
             error = result.error

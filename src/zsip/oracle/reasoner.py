@@ -25,6 +25,7 @@ method's menu of choices, not a measurement of a model.
 
 from __future__ import annotations
 
+import time
 from functools import singledispatchmethod
 from typing import Any
 
@@ -63,13 +64,30 @@ class OracleVLM(BaseVLM):
     free = True
 
     def __init__(self, arg: str = "", *, spec: str | None = None, noise: float = 0.0, seed: int = 0,
-                 scene: Scene | None = None, **settings: Any):
+                 scene: Scene | None = None, latency_s: float = 0.0, jitter_s: float = 0.0, **settings: Any):
+        """``latency_s``: seconds it waits before each reply (a slow model, for throughput benchmarks), drawn
+        uniformly within ``± jitter_s`` of it; it sleeps, using no CPU, and the replies are the same."""
         super().__init__("oracle", spec=spec or "oracle", **settings)
         if not 0.0 <= float(noise) <= 1.0:
             raise VLMError(f"oracle noise must be a probability between 0 and 1, got {noise}")
+        if float(latency_s) < 0 or float(jitter_s) < 0:
+            raise VLMError(f"oracle latency and jitter must be non-negative seconds, got {latency_s} and {jitter_s}")
         self.noise = float(noise)
+        self.seed = int(seed)
         self.rng = np.random.default_rng(seed)
         self.scene = scene
+        self.latency_s, self.jitter_s = float(latency_s), float(jitter_s)
+        self._latency_rng = np.random.default_rng([int(seed), 1])  # its own stream: the choices stay the same
+
+    def cache_identity(self) -> dict[str, Any]:
+        """What the replies depend on besides the request (the response cache keys on it; latency is not)."""
+        return {"noise": self.noise, "seed": self.seed}
+
+    def _wait(self) -> None:
+        if self.latency_s <= 0 and self.jitter_s <= 0:
+            return
+        lo, hi = max(0.0, self.latency_s - self.jitter_s), self.latency_s + self.jitter_s
+        time.sleep(float(self._latency_rng.uniform(lo, hi)) if hi > lo else self.latency_s)
 
     def attach(self, scene: Scene) -> OracleVLM:
         """Bind to the simulated scene of an episode."""
@@ -83,6 +101,7 @@ class OracleVLM(BaseVLM):
         if not isinstance(question, Question):
             raise VLMError("the oracle answers only typed questions (zsip.agent.questions.ask); "
                            f"it was sent {type(question).__name__}")
+        self._wait()
         reask = len(messages) > 2 and messages[-2].role == "assistant"
         reply = self.answer(question, not reask)
         return ProviderReply(text=dash_lines(reply), usage=None, raw=None, model="oracle")

@@ -221,7 +221,7 @@ class FrankyBackend:
                                         f"{exc}") from exc
         if robot is None:
             backstop = self.limits.max_contact_force + 15.0
-            self.robot.set_collision_behavior([40.0] * 7, [backstop] * 6)
+            self.robot.set_collision_behavior([25.0] * 7, [backstop] * 6)  # joint torques (Nm), wrench (N, Nm)
             self.robot.relative_dynamics_factor = 1.0  # every motion carries its own (checked) factor
             self.robot.recover_from_errors()
 

@@ -21,6 +21,18 @@ What is in it, and why:
   hard shadows towards the robot (Task II hides a screw in a tin's shadow), plus a weak shadowless
   fill light and a dim headlight, so shadows stay deep; a lamp beside cam2
   lights what is held up to it.
+* How the room looks varies by scene (:class:`Look`, drawn per seed by the
+  tasks): the table's finish (oak, walnut, birch, white or grey laminate,
+  textures drawn in code), the sun's colour and strength (and, where no
+  shadow is rendered, its direction), the fill light's place and colour,
+  the ambient level. Materials shine by what they are made of (an object
+  part's ``finish``: matte, paper, wood, plastic, glossy, metal).
+* Soft contact shadows where real shadows are off (every task but Task II,
+  whose hard shadow is the task; shadow maps cost 2-3x a frame on a CPU):
+  three stacked translucent dark layers under each object, slightly larger
+  than its footprint and shifted away from the sun, moved to wherever the
+  object is at each RGB render and faded as it leaves the table or tips.
+  They are drawn in RGB only: no depth, no segmentation label.
 
 Scenes are built once per episode; the Menagerie model is parsed once per
 process and copied for each build.
@@ -38,6 +50,7 @@ import numpy as np
 
 from zsip.errors import UnknownNameError, ZsipError
 from zsip.sim import objects as lib
+from zsip.sim import textures
 from zsip.sim.assets import panda_dir
 from zsip.sim.poses import CV_TO_MJ, mujoco_camera_quat, yaw_quat
 from zsip.types import CameraInfo, Frame, Pose
@@ -107,6 +120,55 @@ class WorldConfig:
     shadows: bool = True
     shadow_size: int = 2048
     timestep: float = 0.002
+    contact_shadows: bool = True  # soft shadows under the objects where real shadows are off (see the module doc)
+
+
+#: the table finishes a :class:`Look` draws from (``textures.TABLE_FINISHES``)
+TABLE_FINISHES = tuple(textures.TABLE_FINISHES)
+
+
+@dataclass(frozen=True)
+class Look:
+    """How the room looks in one scene: the table's finish and the lights.
+
+    The default is the look the tasks were first tuned on (oak, the sun from
+    :data:`SUN_DIR`); :meth:`draw` varies it per seed within a range that
+    keeps shadows deep and text readable.
+    """
+
+    table: str = "oak"
+    sun_dir: tuple[float, float, float] = tuple(float(v) for v in SUN_DIR)
+    sun_diffuse: tuple[float, float, float] = (0.95, 0.93, 0.88)
+    fill_pos: tuple[float, float, float] = (0.45, 0.0, 2.0)
+    fill_diffuse: tuple[float, float, float] = (0.17, 0.17, 0.18)
+    ambient: tuple[float, float, float] = (0.14, 0.14, 0.15)
+
+    @classmethod
+    def draw(cls, rng: np.random.Generator, vary_sun_direction: bool = True) -> Look:
+        """A seeded look: any table finish; the sun 0.93-1.04 as strong, warmer or cooler, and (where no
+        shadow is rendered: ``vary_sun_direction``) turned up to 15 degrees round and 5 up or down; the
+        fill light anywhere above the table, 0.85-1.2 as strong; the ambient 0.9-1.1."""
+        table = TABLE_FINISHES[int(rng.integers(len(TABLE_FINISHES)))]
+        warm = rng.uniform(-1.0, 1.0)
+        tint = np.array([1 + 0.04 * warm, 1.0, 1 - 0.07 * warm])
+        sun = np.clip(np.array(cls.sun_diffuse) * tint * rng.uniform(0.93, 1.04), 0, 1)
+        d = np.array(cls.sun_dir)
+        if vary_sun_direction:
+            az = np.arctan2(d[1], d[0]) + rng.uniform(-0.26, 0.26)
+            el = np.arcsin(-d[2]) + rng.uniform(-0.09, 0.09)
+            d = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), -np.sin(el)])
+        else:
+            rng.uniform(), rng.uniform()  # the same draws either way, so the rest of the look does not depend on it
+        fill_tint = np.array([1.0, 1.0, 1.0]) + rng.uniform(-0.05, 0.05, 3)
+        fill = np.array(cls.fill_diffuse) * fill_tint * rng.uniform(0.85, 1.2)
+        fill_pos = (float(rng.uniform(0.1, 0.8)), float(rng.uniform(-0.5, 0.5)), float(rng.uniform(1.4, 2.2)))
+        amb = np.array(cls.ambient) * rng.uniform(0.9, 1.1)
+        return cls(table, tuple(float(v) for v in d), tuple(float(v) for v in sun), fill_pos,
+                   tuple(float(v) for v in fill), tuple(float(v) for v in amb))
+
+    def to_dict(self) -> dict:
+        return {"table": self.table, "sun_dir": list(self.sun_dir), "sun_diffuse": list(self.sun_diffuse),
+                "fill_pos": list(self.fill_pos), "fill_diffuse": list(self.fill_diffuse), "ambient": list(self.ambient)}
 
 
 @dataclass(frozen=True)
@@ -152,8 +214,13 @@ def _panda_spec() -> mujoco.MjSpec:
     return spec
 
 
+@functools.lru_cache(maxsize=1)
 def panda_model() -> mujoco.MjModel:
-    """The Panda alone (same frames, cam1 site and TCP as in every scene): what IK solves on."""
+    """The Panda alone (same frames, cam1 site and TCP as in every scene): what IK solves on.
+
+    Compiled once per process and shared by every caller (each makes its own ``MjData``): read it, never
+    change it. Its meshes are 35 MB, which every in-flight episode would otherwise hold a copy of.
+    """
     return _panda_spec().copy().compile()
 
 
@@ -163,7 +230,17 @@ _GEOM_TYPES = {
     "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID,
     "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
     "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
+    "mesh": mujoco.mjtGeom.mjGEOM_MESH,
 }
+
+#: how each finish of an object part shines (MuJoCo's classic renderer): specular, shininess
+FINISHES = {
+    "matte": (0.08, 0.2), "paper": (0.04, 0.1), "wood": (0.12, 0.25), "plastic": (0.35, 0.55),
+    "glossy": (0.55, 0.75), "metal": (0.9, 0.6),
+}
+#: geom groups: what the collision shapes of mesh-built objects are drawn in (none) and the contact shadows
+HIDDEN_GROUP = 3
+SHADOW_GROUP = 1
 
 
 def _volume(part: lib.Part) -> float:
@@ -191,6 +268,47 @@ def _matte(spec: mujoco.MjSpec, rgba) -> str:
     return name
 
 
+def _finish_material(spec: mujoco.MjSpec, rgba, finish: str) -> str:
+    """A material of colour ``rgba`` that shines as ``finish`` does (shared by every part alike)."""
+    if finish == "matte":
+        return _matte(spec, rgba)
+    specular, shininess = FINISHES[finish]
+    name = f"{finish}_" + "_".join(f"{int(round(c * 255)):03d}" for c in rgba)
+    if spec.material(name) is None:
+        spec.add_material(name=name, rgba=list(rgba), specular=specular, shininess=shininess, reflectance=0.0)
+    return name
+
+
+def _texture_material(spec: mujoco.MjSpec, image: np.ndarray, finish: str) -> str:
+    """A material showing ``image`` (one texture per distinct picture in a scene)."""
+    import hashlib
+
+    key = hashlib.blake2b(np.ascontiguousarray(image).tobytes(), digest_size=8).hexdigest()
+    name = f"tex_{key}_{finish}"
+    if spec.material(name) is None:
+        if spec.texture(f"tex_{key}") is None:
+            tex = spec.add_texture(name=f"tex_{key}", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                                   width=image.shape[1], height=image.shape[0], nchannel=3)
+            tex.data = np.ascontiguousarray(image[..., :3]).tobytes()
+        specular, shininess = FINISHES.get(finish, (0.1, 0.1))
+        mat = spec.add_material(name=name, specular=specular, shininess=shininess, reflectance=0.0)
+        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tex_{key}"
+    return name
+
+
+def _mesh_asset(spec: mujoco.MjSpec, mesh) -> str:
+    """The MuJoCo mesh asset of ``mesh`` (one per distinct mesh in a scene)."""
+    name = f"mesh_{mesh.key}"
+    if spec.mesh(name) is None:
+        m = spec.add_mesh(name=name)
+        m.uservert = mesh.vertices.astype(np.float32).ravel().tolist()
+        m.userface = mesh.faces.astype(np.int32).ravel().tolist()
+        m.usernormal = mesh.normals.astype(np.float32).ravel().tolist()
+        m.usertexcoord = mesh.uv.astype(np.float32).ravel().tolist()
+        m.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # drawn only: no volume needed
+    return name
+
+
 def _add_object(spec: mujoco.MjSpec, placed: Placed) -> None:
     obj = placed.spec
     body = spec.worldbody.add_body(name=obj.name, pos=list(placed.pos), quat=list(placed.orientation))
@@ -200,23 +318,23 @@ def _add_object(spec: mujoco.MjSpec, placed: Placed) -> None:
     density = obj.mass / sum(_volume(p) for p in solid)
     for k, part in enumerate(obj.parts):
         geom_name = f"{obj.name}/{part.label}" if part.label else f"{obj.name}/g{k}"
-        material = _matte(spec, part.rgba)
         if part.image is not None:
-            tex = spec.add_texture(name=f"{geom_name}/tex", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                                   width=part.image.shape[1], height=part.image.shape[0], nchannel=3)
-            tex.data = part.image.tobytes()
-            mat = spec.add_material(name=f"{geom_name}/mat", specular=0.1, shininess=0.1, reflectance=0.0)
-            mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = tex.name
-            material = mat.name
+            material = _texture_material(spec, part.image, part.finish)
+        else:
+            material = _finish_material(spec, part.rgba, part.finish)
         g = body.add_geom(
             name=geom_name,
             type=_GEOM_TYPES[part.shape],
-            size=list(part.size) + [0.0] * (3 - len(part.size)),
+            size=list(part.size) + [0.0] * (3 - len(part.size)) if part.shape != "mesh" else [0.0, 0.0, 0.0],
             pos=list(part.pos),
             quat=list(part.quat),
             material=material,
             density=density if part.collide else 0.0,
         )
+        if part.shape == "mesh":
+            g.meshname = _mesh_asset(spec, part.mesh)
+        if not part.visible:
+            g.group = HIDDEN_GROUP
         if part.collide:
             g.friction = (obj.friction, 0.005, 0.0001)
             g.solref = CONTACT_SOLREF
@@ -226,7 +344,8 @@ def _add_object(spec: mujoco.MjSpec, placed: Placed) -> None:
             g.conaffinity = 0
 
 
-def _add_room(spec: mujoco.MjSpec, config: WorldConfig) -> None:
+def _add_room(spec: mujoco.MjSpec, config: WorldConfig, look: Look | None = None) -> None:
+    look = look or Look()
     wb = spec.worldbody
     spec.add_texture(name="floor_tex", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
                      rgb1=[0.42, 0.42, 0.44], rgb2=[0.36, 0.36, 0.38], width=256, height=256)
@@ -242,8 +361,16 @@ def _add_room(spec: mujoco.MjSpec, config: WorldConfig) -> None:
                 material=wall, contype=0, conaffinity=0)
     hx, hy = (TABLE_X[1] - TABLE_X[0]) / 2, (TABLE_Y[1] - TABLE_Y[0]) / 2
     cx, cy = (TABLE_X[1] + TABLE_X[0]) / 2, (TABLE_Y[1] + TABLE_Y[0]) / 2
+    top = textures.table_top(look.table)
+    tex = spec.add_texture(name="table_tex", type=mujoco.mjtTexture.mjTEXTURE_2D, width=top.shape[1],
+                           height=top.shape[0], nchannel=3)
+    tex.data = top.tobytes()
+    laminate = textures.TABLE_FINISHES[look.table][2] == "laminate"
+    table_mat = spec.add_material(name="table_mat", specular=0.25 if laminate else 0.12,
+                                  shininess=0.4 if laminate else 0.2, reflectance=0.0)
+    table_mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "table_tex"
     table = wb.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=[hx, hy, 0.02], pos=[cx, cy, -0.02],
-                        material=_matte(spec, (0.86, 0.78, 0.64, 1)))
+                        material="table_mat")
     table.friction = (TABLE_FRICTION, 0.005, 0.0001)
     table.solref = CONTACT_SOLREF
     for sx in (-1, 1):
@@ -262,17 +389,20 @@ def _add_room(spec: mujoco.MjSpec, config: WorldConfig) -> None:
                   fovy=config.cam2_fovy)
     # lights: a low sun from the far side of the table casting hard shadows towards the robot
     # (so the arm's own shadow falls behind it, off the work area), a weak fill, a dim ambient
+    # (the specular part lets metal and glaze catch the sun; a matte finish takes little of it)
     wb.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[1.6, 0.3, 0.9],
-                 dir=list(SUN_DIR), diffuse=[0.95, 0.93, 0.88], specular=[0.1, 0.1, 0.1], castshadow=True)
-    wb.add_light(name="fill", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[0.45, 0, 2.0], dir=[0, 0, -1],
-                 diffuse=[0.17, 0.17, 0.18], specular=[0, 0, 0], castshadow=False)
+                 dir=list(look.sun_dir), diffuse=list(look.sun_diffuse), specular=[0.35, 0.35, 0.33], castshadow=True)
+    fill_dir = np.subtract((0.45, 0.0, 0.0), look.fill_pos)
+    wb.add_light(name="fill", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=list(look.fill_pos),
+                 dir=list(fill_dir / np.linalg.norm(fill_dir)), diffuse=list(look.fill_diffuse), specular=[0, 0, 0],
+                 castshadow=False)
     # a lamp under cam2 lighting the hold point from slightly below, so a face turned towards cam2
     # is lit while the cone passes over the table and lights nothing else on it
     lamp = np.array([CAM2_POS[0], CAM2_POS[1], CAM2_POS[2] - 0.08])
     wb.add_light(name="cam2_lamp", type=mujoco.mjtLightType.mjLIGHT_SPOT, pos=list(lamp),
                  dir=list(np.subtract(CAM2_HOLD_POINT, lamp)), diffuse=[0.6, 0.6, 0.6], specular=[0, 0, 0],
                  cutoff=20, exponent=1, castshadow=False)
-    spec.visual.headlight.ambient = [0.14, 0.14, 0.15]
+    spec.visual.headlight.ambient = list(look.ambient)
     spec.visual.headlight.diffuse = [0.0, 0.0, 0.0]
     spec.visual.headlight.specular = [0, 0, 0]
     # the room receives shadows but casts none: nothing stands in its shadow, and every caster
@@ -315,6 +445,33 @@ def build_spec(placed: list[Placed], config: WorldConfig | None = None) -> mujoc
     return spec
 
 
+class _SharedContextView(mujoco.Renderer):
+    """A renderer of another size on ``base``'s OpenGL and MuJoCo contexts (see :meth:`World._renderer_at`).
+
+    It renders as ``base`` does (the same scene, flags and read-back) into a
+    viewport of its own size; :meth:`resize_buffer` sizes the shared offscreen
+    buffer. Closing it leaves the contexts to ``base``.
+    """
+
+    def __init__(self, base: mujoco.Renderer, height: int, width: int):  # noqa: D107 - no Renderer.__init__: no new context
+        self.__dict__.update(base.__dict__)
+        self._width, self._height = width, height
+        self._rect = mujoco.MjrRect(0, 0, width, height)
+        self._depth_rendering = self._segmentation_rendering = False
+
+    def resize_buffer(self, width: int, height: int) -> None:
+        if self._gl_context:
+            self._gl_context.make_current()
+        mujoco.mjr_resizeOffscreen(width, height, self._mjr_context)
+
+    def close(self) -> None:
+        self._gl_context = None
+        self._mjr_context = None
+
+    def __del__(self) -> None:
+        pass
+
+
 class World:
     """A compiled scene: physics, kinematic set-up, and rendering of cam1 and cam2.
 
@@ -327,11 +484,12 @@ class World:
         self.config = config or WorldConfig()
         self.placed = list(placed)
         self.objects: dict[str, lib.ObjectSpec] = {p.spec.name: p.spec for p in placed}
-        self.spec = build_spec(self.placed, self.config)
-        self.model = self.spec.compile()
+        # the spec is not kept: after compiling it holds a second copy of every mesh (70 MB a scene)
+        self.model = build_spec(self.placed, self.config).compile()
         self.data = mujoco.MjData(self.model)
         self._renderer: mujoco.Renderer | None = None
         self._detail_renderers: dict[int, mujoco.Renderer] = {}
+        self._detail_depth = 0  # renders at a detail scale under way (the offscreen buffer is grown for them)
         self._index_labels()
         self._arm_qadr = np.array([self.model.jnt_qposadr[self.model.joint(j).id] for j in ARM_JOINTS])
         self._finger_qadr = np.array([self.model.jnt_qposadr[self.model.joint(j).id] for j in FINGER_JOINTS])
@@ -469,16 +627,59 @@ class World:
     def renderer(self) -> mujoco.Renderer:
         return self._renderer_at(1)
 
+    @property
+    def spec(self) -> mujoco.MjSpec:
+        """The scene's ``MjSpec``, built again on each access (the compiled model is :attr:`model`)."""
+        return build_spec(self.placed, self.config)
+
     def _renderer_at(self, scale: int) -> mujoco.Renderer:
-        """One renderer per image size, made on first use (scale 1: the images sent; more: native detail)."""
-        if scale == 1:
-            if self._renderer is None:
+        """The renderer of an image size, made on first use (scale 1: the images sent; more: native detail).
+
+        One OpenGL context per world: the scale-1 renderer owns it, with an
+        offscreen buffer of the images sent; a detail scale is a view of the
+        same context whose buffer :meth:`_detail` grows for the render and
+        shrinks after it. An episode then holds about 75 MB of rendering state
+        between renders instead of 420 MB (a 1920 x 1440 multisampled buffer
+        and a second copy of the meshes), and makes one context instead of
+        two; the pixels are the same (the buffer's size does not enter them).
+        The context is current on the thread that renders: a world renders on
+        one thread at a time (an in-flight episode keeps its world on its own).
+        """
+        if self._renderer is None:
+            buf = self.model.vis.global_
+            full = (buf.offwidth, buf.offheight)
+            buf.offwidth, buf.offheight = self.config.width, self.config.height
+            try:
                 self._renderer = mujoco.Renderer(self.model, self.config.height, self.config.width)
+            finally:
+                buf.offwidth, buf.offheight = full
+        if scale == 1:
             return self._renderer
         if scale not in self._detail_renderers:
-            self._detail_renderers[scale] = mujoco.Renderer(self.model, self.config.height * scale,
-                                                            self.config.width * scale)
+            h, w = self.config.height * scale, self.config.width * scale
+            if hasattr(self._renderer, "_mjr_context") and h <= self.model.vis.global_.offheight \
+                    and w <= self.model.vis.global_.offwidth:
+                self._detail_renderers[scale] = _SharedContextView(self._renderer, h, w)
+            else:  # a MuJoCo whose Renderer is built otherwise: a renderer of its own
+                self._detail_renderers[scale] = mujoco.Renderer(self.model, h, w)
         return self._detail_renderers[scale]
+
+    @contextmanager
+    def _detail(self, scale: int) -> Iterator[mujoco.Renderer]:
+        """The renderer of ``scale``; a view grows the shared offscreen buffer to its size while the block runs."""
+        r = self._renderer_at(scale)
+        if not isinstance(r, _SharedContextView):
+            yield r
+            return
+        if self._detail_depth == 0:
+            r.resize_buffer(r.width, r.height)
+        self._detail_depth += 1
+        try:
+            yield r
+        finally:
+            self._detail_depth -= 1
+            if self._detail_depth == 0:
+                r.resize_buffer(self.config.width, self.config.height)
 
     def _update(self, cid: int, r: mujoco.Renderer | None = None) -> None:
         r = r or self.renderer
@@ -490,18 +691,18 @@ class World:
         flags[mujoco.mjtRndFlag.mjRND_HAZE] = 0
 
     def render_rgb(self, camera: str = "cam1", scale: int = 1) -> np.ndarray:
-        r = self._renderer_at(scale)
-        self._update(self._cam_id(camera), r)
-        return r.render().copy()
+        with self._detail(scale) as r:
+            self._update(self._cam_id(camera), r)
+            return r.render().copy()
 
     def render_depth(self, camera: str = "cam1", scale: int = 1) -> np.ndarray:
-        r = self._renderer_at(scale)
-        r.enable_depth_rendering()
-        try:
-            self._update(self._cam_id(camera), r)
-            return r.render().astype(np.float32)
-        finally:
-            r.disable_depth_rendering()
+        with self._detail(scale) as r:
+            r.enable_depth_rendering()
+            try:
+                self._update(self._cam_id(camera), r)
+                return r.render().astype(np.float32)
+            finally:
+                r.disable_depth_rendering()
 
     def render_seg(self, camera: str = "cam1", only: set[str] | None = None, scale: int = 1) -> np.ndarray:
         """Label index per pixel; with ``only``, every geom not of those labels is left out (unoccluded view)."""
@@ -511,13 +712,15 @@ class World:
             keep = np.isin(self._geom_label[:-1], [self.labels.index(x) for x in only])
             saved = m.geom_group.copy()
             m.geom_group[~keep] = 5  # a group the default options do not draw
-        r = self._renderer_at(scale)
-        r.enable_segmentation_rendering()
         try:
-            self._update(self._cam_id(camera), r)
-            raw = r.render()
+            with self._detail(scale) as r:
+                r.enable_segmentation_rendering()
+                try:
+                    self._update(self._cam_id(camera), r)
+                    raw = r.render()
+                finally:
+                    r.disable_segmentation_rendering()
         finally:
-            r.disable_segmentation_rendering()
             if saved is not None:
                 m.geom_group[:] = saved
         ids = np.where(raw[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), raw[..., 0], -1)
@@ -531,14 +734,15 @@ class World:
         """
         if depth is None:
             depth = camera == "cam1"
-        return Frame(
-            rgb=self.render_rgb(camera, scale),
-            depth=self.render_depth(camera, scale) if depth else None,
-            seg=self.render_seg(camera, scale=scale),
-            labels=list(self.labels),
-            camera=self.camera_info(camera, scale),
-            state=self.snapshot(),
-        )
+        with self._detail(scale):  # a detail frame grows the offscreen buffer once for its three images
+            return Frame(
+                rgb=self.render_rgb(camera, scale),
+                depth=self.render_depth(camera, scale) if depth else None,
+                seg=self.render_seg(camera, scale=scale),
+                labels=list(self.labels),
+                camera=self.camera_info(camera, scale),
+                state=self.snapshot(),
+            )
 
     # ------------------------------------------------------------ state
     def snapshot(self) -> SimState:
@@ -565,7 +769,7 @@ class World:
             mujoco.mj_copyData(self.data, self.model, keep)
 
     def close(self) -> None:
-        for r in [self._renderer, *self._detail_renderers.values()]:
+        for r in [*self._detail_renderers.values(), self._renderer]:  # views first: they share the context
             if r is not None:
                 r.close()
         self._renderer, self._detail_renderers = None, {}

@@ -36,7 +36,7 @@ How it reads an answer:
   prompts give it ("the robot", "Franka Panda") is an echo of the prompt,
   not a reading, unless written in capitals or quotes as a reading would be.
 
-Measured on the labelled answer set of the tests (``tests/tasks/answers.py``)
+Measured on the labelled answer set of the tests (``tests/tasks/answer_set.py``)
 by ``benchmarks/bench_grader.py``, which prints the confusion matrix.
 """
 

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.metadata
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -76,18 +77,26 @@ ENTRY_POINT_GROUP = "zsip.vlm"
 
 
 def _load_entry_points() -> None:
-    """Add the providers that installed packages declare (``[project.entry-points."zsip.vlm"]``), once."""
+    """Add the providers that installed packages declare (``[project.entry-points."zsip.vlm"]``), once.
+
+    Thread-safe: episodes in flight on several threads make their first VLM at the same moment, and none
+    may look a provider up before the table is complete.
+    """
     global _ENTRY_POINTS_LOADED
     if _ENTRY_POINTS_LOADED:
         return
-    _ENTRY_POINTS_LOADED = True
-    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
-        if ep.name not in PROVIDERS:
-            PROVIDERS[ep.name] = ProviderInfo(ep.name, ep.name, ep.value, f"registered by an installed package "
-                                              f"({ep.value})", needs_arg=False)
+    with _ENTRY_POINTS_LOCK:
+        if _ENTRY_POINTS_LOADED:
+            return
+        for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+            if ep.name not in PROVIDERS:
+                PROVIDERS[ep.name] = ProviderInfo(ep.name, ep.name, ep.value, f"registered by an installed package "
+                                                  f"({ep.value})", needs_arg=False)
+        _ENTRY_POINTS_LOADED = True
 
 
 _ENTRY_POINTS_LOADED = False
+_ENTRY_POINTS_LOCK = threading.Lock()
 
 
 def accepted_forms() -> list[str]:
