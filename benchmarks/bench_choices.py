@@ -26,7 +26,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import zsip  # noqa: F401  (chooses the OpenGL back end before MuJoCo loads)
-from zsip.eval.choices import SweepConfig, sweep, table, totals
+from zsip.eval.choices import GEOMETRY_FAILURES, SweepConfig, sweep, table, totals
 
 
 def main() -> None:
@@ -67,8 +67,8 @@ def main() -> None:
         print(f"push: {t['push']['executed']}/{t['push']['offered']} executed")
     offered = [r for r in records if r.offered]
     if offered:
-        geo = sum(r.failure == "blocked" for r in offered)
-        print(f"geometry failures (blocked by the target or a neighbour): {geo}/{len(offered)} "
+        geo = sum(r.failure in GEOMETRY_FAILURES for r in offered)
+        print(f"geometry failures ({', '.join(GEOMETRY_FAILURES)}): {geo}/{len(offered)} "
               f"({100 * geo / len(offered):.1f} %); untyped failures: "
               f"{sum(r.failure in ('untyped', 'exception') for r in offered)}")
     if args.out:

@@ -10,7 +10,9 @@ recorded labels are then checked:
 * read — ``rapidocr-onnxruntime`` (recognition only) reads the text inside
   each label's recorded box (3 px margin, upscaled 2x); target >= 95 %;
 * overlaps — pairs of label boxes that overlap (target 0); labels on a mark
-  (dot, ring, arrow head) and labels across the target's outline (target 0).
+  (dot, ring, arrow head) and labels across the target's outline (target 0);
+* left out — labels not drawn for want of room (grid and cube vertices may
+  be; a tile's name only when its tile and the tile's margins are full).
 
 Prints a table per overlay and the misreads; exits 0. ``--out DIR`` saves
 each task's first-seed images with their ``.labels.json`` for viewing.
@@ -88,8 +90,15 @@ def pivot_sets(frame, mask, rng) -> dict[str, np.ndarray]:
     return out
 
 
+def in_view(grid, vertices, shape) -> int:
+    h, w = shape[:2]
+    px = np.array([grid.to_pixel(gx, gy) for gx, gy in vertices])
+    return int((np.isfinite(px).all(axis=1) & (px[:, 0] >= 0) & (px[:, 0] < w) & (px[:, 1] >= 0)
+                & (px[:, 1] < h)).sum())
+
+
 def overlays(scene, frame, rng):
-    """(overlay name, image, target mask or None) for every overlay of this scene."""
+    """(overlay name, image, target mask or None, labels it should draw) for every overlay of this scene."""
     names = [t for t in targets(scene) if frame.mask(t).sum() >= 12]
     try:
         from zsip.perception.obstacles import obstacle_mask
@@ -101,7 +110,8 @@ def overlays(scene, frame, rng):
             eo = annotate(frame.rgb, mode, mask=first if mode == "grid" else None, camera=frame.camera)
         except ValueError:
             continue
-        yield mode, eo.image, first if mode == "grid" else None
+        verts = eo.grid.vertices() if mode == "grid" else eo.cube.vertices()
+        yield mode, eo.image, first if mode == "grid" else None, in_view(eo.grid, verts, frame.rgb.shape)
     for name in names:
         mask = frame.mask(name)
         others = None
@@ -111,12 +121,13 @@ def overlays(scene, frame, rng):
             except Exception:  # noqa: BLE001 (the obstacle model is another part's; the lines work without)
                 others = None
         eo = annotate(frame.rgb, "push", mask=mask, camera=frame.camera, depth=frame.depth, obstacles=others)
-        yield "push", eo.image, mask
-        yield "grasp", annotate(frame.rgb, "grasp", mask=mask).image, mask
-        yield "moka", moka.mark(frame.rgb, mask).image, mask
+        yield "push", eo.image, mask, 2 * len(eo.pushlines)
+        kp = annotate(frame.rgb, "grasp", mask=mask)
+        yield "grasp", kp.image, mask, len(kp.keypoints)
+        yield "moka", moka.mark(frame.rgb, mask).image, mask, 25 + len(kp.keypoints)
         for key, cands in pivot_sets(frame, mask, rng).items():
-            on_target = key != "pivot_points_table"
-            yield key, pivot.draw_candidates(frame.rgb, cands, mask if on_target else None), mask if on_target else None
+            on = mask if key != "pivot_points_table" else None
+            yield key, pivot.draw_candidates(frame.rgb, cands, on), on, len(cands)
 
 
 def main() -> None:
@@ -135,12 +146,13 @@ def main() -> None:
             scene = build_scene(tid, seed)
             frame = scene.world.render("cam1")
             rng = np.random.default_rng(seed)
-            for k, (name, image, mask) in enumerate(overlays(scene, frame, rng)):
+            for k, (name, image, mask, expected) in enumerate(overlays(scene, frame, rng)):
                 labels = labels_of(image) or []
                 readings = read_labels(image, labels, engine)
                 st = stats[name]
                 st["images"] += 1
                 st["labels"] += len(labels)
+                st["left_out"] += expected - len(labels)
                 st["read"] += sum(r.ok for r in readings)
                 st["overlaps"] += overlapping_pairs(labels)
                 problems = layout_problems(labels, outline_raster(mask) if mask is not None else None)
@@ -154,8 +166,8 @@ def main() -> None:
                     args.out.mkdir(parents=True, exist_ok=True)
                     save_overlay(args.out / f"{tid}_s{seed}_{k:02d}_{name}.png", image)
             print(f"{tid} seed {seed} done ({time.perf_counter() - t0:.0f} s)", flush=True)
-    print(f"\n{'overlay':22} {'images':>6} {'labels':>7} {'read %':>7} {'overlap':>8} {'on mark':>8} "
-          f"{'on outl.':>8} {'leaders':>8}")
+    print(f"\n{'overlay':22} {'images':>6} {'labels':>7} {'left out':>8} {'read %':>7} {'overlap':>8} "
+          f"{'on mark':>8} {'on outl.':>8} {'leaders':>8}")
     total = collections.Counter()
     for name in OVERLAYS:
         st = stats.get(name)
@@ -163,11 +175,11 @@ def main() -> None:
             continue
         total.update(st)
         pct = 100.0 * st["read"] / max(st["labels"], 1)
-        print(f"{name:22} {st['images']:6d} {st['labels']:7d} {pct:7.1f} {st['overlaps']:8d} {st['on_mark']:8d} "
-              f"{st['on_outline']:8d} {st['leaders']:8d}")
+        print(f"{name:22} {st['images']:6d} {st['labels']:7d} {st['left_out']:8d} {pct:7.1f} {st['overlaps']:8d} "
+              f"{st['on_mark']:8d} {st['on_outline']:8d} {st['leaders']:8d}")
     pct = 100.0 * total["read"] / max(total["labels"], 1)
-    print(f"{'all':22} {total['images']:6d} {total['labels']:7d} {pct:7.1f} {total['overlaps']:8d} "
-          f"{total['on_mark']:8d} {total['on_outline']:8d} {total['leaders']:8d}")
+    print(f"{'all':22} {total['images']:6d} {total['labels']:7d} {total['left_out']:8d} {pct:7.1f} "
+          f"{total['overlaps']:8d} {total['on_mark']:8d} {total['on_outline']:8d} {total['leaders']:8d}")
     for name in OVERLAYS:
         if misreads.get(name):
             print(f"\nmisread ({name}, {len(misreads[name])}): " + "; ".join(misreads[name][:12]))

@@ -44,8 +44,12 @@ def arrows(mask, n=8, tight=False, seed=0):
 def every_overlay(frame, mask):
     yield "push", annotate(frame.rgb, "push", mask=mask, camera=frame.camera, depth=frame.depth).image, mask, 12
     yield "grasp", annotate(frame.rgb, "grasp", mask=mask).image, mask, 5
-    yield "grid", annotate(frame.rgb, "grid", mask=mask, camera=frame.camera).image, mask, None
-    yield "cube", annotate(frame.rgb, "cube", camera=frame.camera).image, None, None
+    for mode in ("grid", "cube"):
+        try:  # the grid needs the marker in view (an object may hide it in some variations)
+            image = annotate(frame.rgb, mode, mask=mask if mode == "grid" else None, camera=frame.camera).image
+        except ValueError:
+            continue
+        yield mode, image, mask if mode == "grid" else None, None
     yield "moka", moka.mark(frame.rgb, mask).image, mask, 30
     yield "pivot arrows", pivot.draw_candidates(frame.rgb, arrows(mask), mask), mask, 8
     yield "pivot bundle", pivot.draw_candidates(frame.rgb, arrows(mask, tight=True), mask), mask, 8
@@ -55,8 +59,10 @@ def every_overlay(frame, mask):
 
 
 def test_no_label_overlaps_a_label_a_mark_or_the_outline(renders):
+    seen = set()
     for tid, frame, mask in renders:
         for name, image, target, expected in every_overlay(frame, mask):
+            seen.add(name)
             labels = labels_of(image)
             assert labels, (tid, name)
             if expected is not None:  # every required label is drawn
@@ -68,6 +74,7 @@ def test_no_label_overlaps_a_label_a_mark_or_the_outline(renders):
             for lb in labels:
                 x0, y0, x1, y1 = lb.box_px
                 assert 0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h, (tid, name, lb)
+    assert {"push", "grasp", "grid", "cube", "moka", "pivot arrows", "pivot bundle", "pivot points"} <= seen
 
 
 def test_a_moved_label_keeps_a_leader_and_a_near_one_needs_none(renders):

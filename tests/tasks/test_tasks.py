@@ -90,7 +90,7 @@ def test_scene_is_at_rest_as_built(tid, seed):
 def test_same_seed_same_scene_other_seed_other_scene(tid):
     a, b, c = (build_scene(tid, s).world.object_poses() for s in (3, 3, 4))
     assert all(np.allclose(a[n].pos, b[n].pos) and np.allclose(a[n].quat, b[n].quat) for n in a)
-    shift = max(np.linalg.norm(np.subtract(a[n].pos, c[n].pos)) for n in a)
+    shift = max(np.linalg.norm(np.subtract(a[n].pos, c[n].pos)) for n in a if n in c)  # clutter differs too
     assert shift > 0.01
 
 

@@ -6,7 +6,8 @@ episodes still running; a rerun reads the file and skips every episode
 already in it (one whose run crashed is tried again). An episode that raises
 is recorded with its error and the sweep goes on. Episodes run in a process
 pool by default (``workers`` processes, started with ``spawn`` so that no
-OpenGL state is shared), or as Ray tasks (``executor="ray"``, for a
+OpenGL state is shared, each with several episodes in flight on threads
+while they wait for the model: :mod:`zsip.eval.inflight`), or as Ray tasks (``executor="ray"``, for a
 cluster: :mod:`zsip.eval.ray_executor`) through the same function, so
 both give the same rows; each row also names its executor and node. A VLM
 answered by a person (``human``, :data:`SERIAL_PROVIDERS`) runs one episode
@@ -21,10 +22,8 @@ import os
 import socket
 import traceback
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, replace
 from itertools import product
-from multiprocessing import get_context
 from pathlib import Path
 
 from zsip.errors import ZsipError
@@ -66,6 +65,12 @@ class BenchConfig:
     judge: str | None = None  # a model judge's VLM string beside the rule grader (zsip.agent.judge)
     save_episodes: bool = True  # each episode's folder (images, report) under OUT/episodes/
     ray_address: str | None = None  # executor "ray": a cluster's HOST:PORT (None: RAY_ADDRESS, else a local Ray)
+    in_flight: int = 0  # episodes at once over the sweep (threads in the workers); 0: sized to the model's latency
+    cache: bool = True  # the response cache in OUT/vlm-cache/ (zsip.vlm.cache)
+    oracle_latency: float = 0.0  # seconds the oracle waits before each reply (a simulated slow model)
+    oracle_jitter: float = 0.0
+    rpm: float | None = None  # requests/min for every model provider of the sweep (None: the published defaults)
+    tpm: float | None = None  # tokens/min, likewise
 
 
 def validate(cfg: BenchConfig) -> None:
@@ -87,6 +92,14 @@ def validate(cfg: BenchConfig) -> None:
         raise ZsipError(f"unknown executor {cfg.executor!r}; executors: {', '.join(EXECUTORS)}")
     if cfg.ray_address and cfg.executor != "ray":
         raise ZsipError(f"--ray-address {cfg.ray_address} needs --executor ray")
+    if cfg.in_flight < 0:
+        raise ZsipError(f"--in-flight must be 0 (sized to the model's latency) or more, got {cfg.in_flight}")
+    if cfg.oracle_latency < 0 or cfg.oracle_jitter < 0:
+        raise ZsipError(f"--oracle-latency and its jitter must be non-negative, got {cfg.oracle_latency}, "
+                        f"{cfg.oracle_jitter}")
+    for name in ("rpm", "tpm"):
+        if getattr(cfg, name) is not None and getattr(cfg, name) < 0:
+            raise ZsipError(f"--{name} must be positive (0: no limit), got {getattr(cfg, name)}")
 
 
 def jobs(cfg: BenchConfig) -> list[Job]:
@@ -112,24 +125,37 @@ def read_results(path: Path) -> list[dict]:
     return rows
 
 
-def run_job(job: Job, out: str, max_steps: int, oracle_noise: float, save: bool, judge: str | None = None) -> dict:
-    """One episode as a results row; never raises (a crash becomes a row with ``error``)."""
+def run_job(job: Job, out: str, max_steps: int, oracle_noise: float, save: bool, judge: str | None = None,
+            runtime=None) -> dict:
+    """One episode as a results row; never raises (a crash becomes a row with ``error``).
+
+    ``runtime`` (:class:`zsip.eval.inflight.Runtime`; default: the one this process installed with
+    ``worker_setup``) gives the response cache and the oracle's latency; the row's ``calls`` say what the
+    model calls cost (calls, cache hits, rate-limit waits: :mod:`zsip.vlm.callstats`)."""
     import zsip  # noqa: F401  (a spawned worker chooses the OpenGL back end first)
     from zsip.eval.episode import EpisodeConfig, run_episode
+    from zsip.eval.inflight import current_runtime
+    from zsip.vlm import callstats
 
+    rt = runtime or current_runtime()
     row = {"task": job.task, "method": job.method, "vlm": job.vlm, "seed": job.seed}
     folder = job.folder(Path(out)) if save else None
-    try:
-        vlm = "oracle" if job.vlm == "none" else job.vlm
-        ep = run_episode(job.task, job.seed, folder, EpisodeConfig(
-            method=job.method, vlm=vlm, oracle_noise=oracle_noise if vlm == "oracle" else 0.0,
-            max_steps=max_steps, animation_period_s=0.0, judge=judge))
-        row.update(success=ep.success, status=ep.status, answer=ep.answer, expected=ep.expected,
-                   verdict=ep.verdict, grader=ep.grader, verdicts=ep.verdicts,
-                   metrics=ep.metrics, episode=str(folder.relative_to(out)) if folder else None)
-    except Exception as exc:  # noqa: BLE001 - one broken episode must not stop the sweep
-        row.update(success=False, status="crashed", error=f"{type(exc).__name__}: {exc}",
-                   traceback=traceback.format_exc(limit=8), metrics={})
+    with callstats.collect() as calls:
+        try:
+            vlm = "oracle" if job.vlm == "none" else job.vlm
+            oracle = vlm == "oracle"
+            ep = run_episode(job.task, job.seed, folder, EpisodeConfig(
+                method=job.method, vlm=vlm, oracle_noise=oracle_noise if oracle else 0.0,
+                max_steps=max_steps, animation_period_s=0.0, judge=judge,
+                oracle_latency=rt.oracle_latency if oracle else 0.0, oracle_jitter=rt.oracle_jitter if oracle else 0.0,
+                cache=rt.cache))
+            row.update(success=ep.success, status=ep.status, answer=ep.answer, expected=ep.expected,
+                       verdict=ep.verdict, grader=ep.grader, verdicts=ep.verdicts,
+                       metrics=ep.metrics, episode=str(folder.relative_to(out)) if folder else None)
+        except Exception as exc:  # noqa: BLE001 - one broken episode must not stop the sweep
+            row.update(success=False, status="crashed", error=f"{type(exc).__name__}: {exc}",
+                       traceback=traceback.format_exc(limit=8), metrics={})
+    row["calls"] = calls.to_dict()
     return row
 
 
@@ -151,13 +177,17 @@ def _append(path: Path, row: dict) -> None:
         os.fsync(f.fileno())
 
 
-def run_bench(cfg: BenchConfig, out: Path, progress: Callable[[dict, int, int], None] | None = None) -> list[dict]:
-    """Run what is missing from ``out/results.jsonl``; returns all rows (old and new)."""
+def run_bench(cfg: BenchConfig, out: Path, progress: Callable[[dict, int, int], None] | None = None,
+              monitor=None) -> list[dict]:
+    """Run what is missing from ``out/results.jsonl``; returns all rows (old and new).
+
+    ``monitor`` (:class:`zsip.eval.inflight.SweepMonitor`) is kept up to date for a progress bar."""
     validate(cfg)
     serial = [v for v in cfg.vlms if v.partition(":")[0].strip().lower() in SERIAL_PROVIDERS]
-    if serial and (cfg.workers != 1 or cfg.executor != "process"):
-        log.warning("--vlm %s: one episode at a time in this process (workers 1, executor process)", serial[0])
-        cfg = replace(cfg, workers=1, executor="process")
+    if serial and (cfg.workers != 1 or cfg.executor != "process" or cfg.in_flight != 1):
+        log.warning("--vlm %s: one episode at a time in this process (workers 1, in flight 1, executor process)",
+                    serial[0])
+        cfg = replace(cfg, workers=1, executor="process", in_flight=1)
     out = prepare_dir(out)
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=2))
     results = out / "results.jsonl"
@@ -168,15 +198,17 @@ def run_bench(cfg: BenchConfig, out: Path, progress: Callable[[dict, int, int], 
     rows = [r for r in old if not r.get("error")]
     total = len(rows) + len(todo)
     args = (str(out), cfg.max_steps, cfg.oracle_noise, cfg.save_episodes, cfg.judge)
-    for row in _execute(todo, args, cfg):
+    for row in _execute(todo, args, cfg, monitor):
         _append(results, row)
         rows.append(row)
+        if monitor is not None:
+            monitor.finished(row, counted_start=cfg.executor == "process")
         if progress:
             progress(row, len(rows), total)
     return rows
 
 
-def _execute(todo: list[Job], args: tuple, cfg: BenchConfig) -> Iterable[dict]:
+def _execute(todo: list[Job], args: tuple, cfg: BenchConfig, monitor=None) -> Iterable[dict]:
     if not todo:
         return
     if cfg.executor == "ray":  # rows carry node (Ray node id), host, attempt and executor
@@ -185,16 +217,13 @@ def _execute(todo: list[Job], args: tuple, cfg: BenchConfig) -> Iterable[dict]:
         yield from execute_ray(todo, args, cfg)
         return
     host = socket.gethostname()
-    for row in _execute_process(todo, args, cfg):
+    for row in _execute_process(todo, args, cfg, monitor):
         yield row | {"node": host, "host": host, "executor": "process"}
 
 
-def _execute_process(todo: list[Job], args: tuple, cfg: BenchConfig) -> Iterable[dict]:
-    if cfg.workers == 1:
-        for job in todo:
-            yield run_job(job, *args)
-        return
-    with ProcessPoolExecutor(max_workers=cfg.workers, mp_context=get_context("spawn")) as pool:
-        futures = [pool.submit(run_job, job, *args) for job in todo]
-        for fut in as_completed(futures):
-            yield fut.result()
+def _execute_process(todo: list[Job], args: tuple, cfg: BenchConfig, monitor=None) -> Iterable[dict]:
+    """``workers`` processes (started with ``spawn``), each with its episodes in flight on threads
+    (:mod:`zsip.eval.inflight`); one worker runs them in this process."""
+    from zsip.eval.inflight import execute_local, runtime_for
+
+    yield from execute_local(todo, args, cfg, runtime_for(cfg, args[0]), monitor)

@@ -65,8 +65,9 @@ HOLD_TOLERANCE_M = 0.02
 AXIS_TOLERANCE_M = 0.02
 #: an object counts as moved when it moved this far (m)
 MOVED_M = 0.002
-#: failures that mean "the geometry of the choice was wrong" (the fingers landed on the target or a neighbour)
-GEOMETRY_FAILURES = ("blocked",)
+#: failures that mean "the geometry of the choice was wrong": the fingers landed on the target or a neighbour
+#: (blocked), closed on air or let go (grasp_failed), or the straight line would hit the set-up (collision)
+GEOMETRY_FAILURES = ("blocked", "grasp_failed", "collision")
 log = logging.getLogger(__name__)
 
 
@@ -113,7 +114,7 @@ class ChoiceRecord:
     touched: list[str] = field(default_factory=list)
     target_moved_m: float = 0.0
     others_moved: dict[str, float] = field(default_factory=dict)
-    disturbance_sum_m: float = 0.0
+    disturbance_sum_m: float = 0.0  # of the objects other than the target: summed and largest displacement (m)
     disturbance_max_m: float = 0.0
     goal_visible: bool = False
     error_m: float | None = None  # grasp: place error; lift: hold error; observe: axis miss
@@ -470,23 +471,22 @@ def summarise(records: Iterable[ChoiceRecord]) -> list[dict[str, Any]]:
     for (task, primitive), recs in groups.items():
         offered = [r for r in recs if r.offered]
         causes = Counter(r.failure for r in offered if not r.success and r.failure)
-        dist = [r.disturbance_sum_m - 0.0 for r in offered if r.executed]
-        others = [sum(r.others_moved.values()) for r in offered if r.executed]
+        ran = [r for r in offered if r.executed]
         rows.append({
             "task": task, "primitive": primitive,
             "not_offered": sorted({f"{r.object}: {r.reason}" for r in recs if not r.offered}),
             "offered": len(offered),
-            "executed": sum(r.executed for r in offered),
+            "executed": len(ran),
             "succeeded": sum(r.success for r in offered),
             "failures": dict(causes),
             "untyped": sum(1 for r in offered if r.failure in ("untyped", "exception")),
             "geometry": sum(1 for r in offered if r.failure in GEOMETRY_FAILURES),
-            "mean_disturbance_m": float(np.mean(others)) if others else 0.0,
-            "max_disturbance_m": float(max((max(r.others_moved.values(), default=0.0) for r in offered if r.executed),
-                                           default=0.0)),
-            "moved_target": sum(r.target_moved_m >= 0.01 for r in offered if r.executed),
+            # what the objects other than the target did, over the options that ran: mean of their summed
+            # displacement per option, and the largest single displacement
+            "mean_disturbance_m": float(np.mean([r.disturbance_sum_m for r in ran])) if ran else 0.0,
+            "max_disturbance_m": float(max((r.disturbance_max_m for r in ran), default=0.0)),
+            "moved_target": sum(r.target_moved_m >= 0.01 for r in ran),
             "goal_revealed": sum(r.goal_visible for r in offered),
-            "_mean_total_disturbance": float(np.mean(dist)) if dist else 0.0,
         })
     return rows
 
@@ -534,5 +534,5 @@ def table(records: Iterable[ChoiceRecord]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["AXIS_TOLERANCE_M", "PLACE_TOLERANCE_M", "PRIMITIVES", "ChoiceBench", "ChoiceRecord", "NameSegmenter",
-           "SweepConfig", "free_place_cells", "summarise", "sweep", "sweep_unit", "table", "totals"]
+__all__ = ["AXIS_TOLERANCE_M", "GEOMETRY_FAILURES", "PLACE_TOLERANCE_M", "PRIMITIVES", "ChoiceBench", "ChoiceRecord",
+           "NameSegmenter", "SweepConfig", "free_place_cells", "summarise", "sweep", "sweep_unit", "table", "totals"]

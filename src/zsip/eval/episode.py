@@ -40,6 +40,9 @@ class EpisodeConfig:
     max_steps: int = 5
     animation_period_s: float = 1.0  # simulated seconds between animation frames; 0 turns it off
     agent: AgentConfig | None = None
+    oracle_latency: float = 0.0  # seconds the oracle waits before each reply (a slow model; it uses no CPU)
+    oracle_jitter: float = 0.0  # ... drawn uniformly within this many seconds of oracle_latency
+    cache: str | Path | None = None  # the response cache (a folder or a .jsonl file, zsip.vlm.cache); None: off
 
 
 class Animation:
@@ -121,11 +124,14 @@ def _run_agent(scene: Scene, robot: MujocoRobot, cfg: EpisodeConfig, method, wri
     from zsip.vlm import make_vlm
 
     if cfg.vlm == "oracle":  # the privileged reasoner is given the scene it may read
-        vlm = make_vlm("oracle", noise=cfg.oracle_noise, seed=scene.seed, scene=scene)
+        vlm = make_vlm("oracle", noise=cfg.oracle_noise, seed=scene.seed, scene=scene,
+                       latency_s=cfg.oracle_latency, jitter_s=cfg.oracle_jitter, cache=cfg.cache)
     else:
         if cfg.oracle_noise:
             raise ZsipError("--oracle-noise applies only to --vlm oracle")
-        vlm = make_vlm(cfg.vlm)
+        if cfg.oracle_latency or cfg.oracle_jitter:
+            raise ZsipError("--oracle-latency applies only to --vlm oracle")
+        vlm = make_vlm(cfg.vlm, cache=cfg.cache)
     usage0 = vlm.usage.totals()  # before the method's set-up calls (a RAIG pick counts too)
     agent_cfg = cfg.agent or method.agent_config(cfg.max_steps, scene, vlm)
 

@@ -30,8 +30,10 @@ rings, arrow heads, strokes), then all its labels at once by one placement
 * Grid and cube vertex labels sit above or right of their vertex (never
   left or below, so that no label takes the place a neighbour's would), joined
   to it by a short tick; they are optional: one that finds no free place there
-  is left out (the grid's other labels give its coordinates). Every other
-  label is always drawn.
+  is left out (the grid's other labels give its coordinates). A tile's name
+  (MOKA) stays inside its tile, reaching over the tile's edges only when the
+  tile has no free place, and is left out when even that fails. Every other
+  label is always drawn (in the last resort where it overlaps least).
 
 Push starts are hollow red rings with white plates (dark text, red border),
 push ends cyan arrow heads with navy plates (white text), so start and end
@@ -52,6 +54,7 @@ beside the PNG (:func:`zsip.perception.sidecar.write_labels_for`) as JSON:
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import importlib.util
 import math
@@ -347,7 +350,30 @@ def _rim(w: int, h: int, per_edge: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(q, float), np.array(n, float)
 
 
-_STEPS = np.array([0.0, 0.3, 0.6, 1.0, 1.5, 2.2, 3.0, 4.0, 5.5, 7.5, 10.0])  # in cap heights
+@functools.lru_cache(maxsize=1024)
+def _offsets(w: int, h: int, cap: int, r0: float, max_dist: float | None, far: bool, turn=None):
+    """Candidate top-left corners relative to the mark, and the direction from the mark to each: the box
+    touches the ring of radius r0 + d (d in :data:`_STEPS` cap heights, and farther with ``far``);
+    ``turn`` = (px, py, degrees) keeps only the sides within that turn of the direction (px, py)."""
+    steps = _STEPS * cap
+    if far:
+        steps = np.concatenate([steps, np.linspace(12, 40, 8) * cap])
+    if max_dist is not None:
+        steps = steps[steps <= max_dist]
+    q, nrm = _rim(w, h, 7 if far else 3)
+    if turn is not None:
+        keep = -(nrm @ np.array(turn[:2])) >= math.cos(math.radians(turn[2])) - 1e-3
+        q, nrm = q[keep], nrm[keep]
+    d = steps[:, None, None] + r0
+    off = (-d * nrm[None] - q[None]).reshape(-1, 2)
+    dirs = np.broadcast_to(-nrm[None], (len(steps), *nrm.shape)).reshape(-1, 2)  # from the mark to the label
+    off.setflags(write=False)
+    dirs = np.ascontiguousarray(dirs)
+    dirs.setflags(write=False)
+    return off, dirs
+
+
+_STEPS = np.array([0.0, 0.4, 0.9, 1.5, 2.3, 3.3, 4.7, 6.5, 9.0])  # in cap heights
 
 
 class _Placement:
@@ -361,13 +387,38 @@ class _Placement:
         self.pad = 2.0  # air between two plates
         self.marks = mark_boxes.reshape(-1, 4).astype(float)
         self.fixed = fixed_boxes.reshape(-1, 4).astype(float)
-        rasters = [r for r in (edge, cover, strokes) if r is not None]
-        ii = _integral(np.dstack(rasters)) if rasters else None  # one pass for the three rasters
-        ii = ii.reshape(ii.shape[0], ii.shape[1], -1) if ii is not None else None
-        k = iter(range(3))
-        self.edge_ii = None if edge is None else ii[..., next(k)]
-        self.cover_ii = None if cover is None else ii[..., next(k)]
-        self.strokes_ii = None if strokes is None else ii[..., next(k)]
+        # what no label may cover, as one raster: the outline, every mark (1 px of air), earlier labels
+        hard = np.zeros((self.h, self.w), np.uint8) if edge is None else (np.asarray(edge) > 0).astype(np.uint8)
+        for boxes, pad in ((self.marks, 1.0), (self.fixed, self.pad)):
+            for x0, y0, x1, y1 in boxes:
+                hard[max(math.floor(y0 - pad), 0):max(math.ceil(y1 + pad), 0),
+                     max(math.floor(x0 - pad), 0):max(math.ceil(x1 + pad), 0)] = 1
+        self.rasters = (hard, cover, strokes)
+        self.roi = None  # the region the integral images cover: where the candidates are
+
+    def _integrals(self, boxes: np.ndarray) -> tuple[int, int]:
+        """Integral images of the rasters over a region holding ``boxes`` (grown to the whole image when a
+        later candidate falls outside it); returns the region's origin."""
+        if len(boxes):
+            lo = np.maximum(np.floor(boxes[:, :2].min(axis=0)).astype(int), 0)
+            hi = np.minimum(np.ceil(boxes[:, 2:].max(axis=0)).astype(int), (self.w, self.h))
+        else:
+            lo, hi = np.zeros(2, int), np.zeros(2, int)
+        if self.roi is not None:
+            r = self.roi
+            if lo[0] >= r[0] and lo[1] >= r[1] and hi[0] <= r[2] and hi[1] <= r[3]:
+                return r[0], r[1]
+            lo, hi = np.zeros(2, int), np.array([self.w, self.h])  # a second region: take the whole image
+        x0, y0, x1, y1 = int(lo[0]), int(lo[1]), int(max(hi[0], lo[0] + 1)), int(max(hi[1], lo[1] + 1))
+        rasters = [r[y0:y1, x0:x1] for r in self.rasters if r is not None]
+        ii = _integral(np.dstack(rasters))  # one pass for the rasters
+        ii = ii.reshape(ii.shape[0], ii.shape[1], -1)
+        k = iter(range(1, 3))
+        self.hard_ii = ii[..., 0]
+        self.cover_ii = None if self.rasters[1] is None else ii[..., next(k)]
+        self.strokes_ii = None if self.rasters[2] is None else ii[..., next(k)]
+        self.roi = (x0, y0, x1, y1)
+        return x0, y0
 
     # -- candidates
     def candidates(self, req: LabelRequest, far: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -382,17 +433,13 @@ class _Placement:
             gx, gy = np.meshgrid(xs, ys)
             x0, y0 = np.round(gx.ravel()), np.round(gy.ravel())
             return np.column_stack([x0, y0, x0 + w, y0 + h]), np.zeros((len(x0), 2))
-        steps = _STEPS * self.cap
-        if far:
-            steps = np.concatenate([steps, np.linspace(12, 40, 8) * self.cap])
-        if req.max_dist is not None:
-            steps = steps[steps <= req.max_dist]
-        q, nrm = _rim(w, h, 9 if far else 5)
-        d = steps[:, None, None] + req.mark_r + self.gap
-        origin = np.asarray(req.mark, float)[None, None, :] - d * nrm[None] - q[None]
-        x0, y0 = np.round(origin[..., 0]).ravel(), np.round(origin[..., 1]).ravel()
-        dirs = np.broadcast_to(-nrm[None], origin.shape).reshape(-1, 2)  # from the mark towards the label
-        return np.column_stack([x0, y0, x0 + w, y0 + h]), dirs
+        turn = None
+        if req.prefer is not None and req.max_turn_deg < 180.0:  # only the sides the label may take
+            n = math.hypot(*req.prefer)
+            turn = (round(req.prefer[0] / n, 4), round(req.prefer[1] / n, 4), float(req.max_turn_deg))
+        off, dirs = _offsets(w, h, self.cap, float(req.mark_r) + self.gap, req.max_dist, far, turn)
+        xy = np.round(off + np.asarray(req.mark, float))
+        return np.hstack([xy, xy + (w, h)]), dirs
 
     def static(self, req: LabelRequest, boxes: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(valid, cost) of each candidate against everything but the other labels."""
@@ -420,7 +467,7 @@ class _Placement:
             pref.append((r.prefer[0] / n, r.prefer[1] / n) if n > 1e-9 else (0.0, 0.0))
         pref = per(pref).reshape(-1, 2)
         weight = per([r.prefer_weight if r.prefer is not None else 0.0 for r in reqs])
-        cos_min = per([math.cos(math.radians(r.max_turn_deg)) - 1e-6 if r.prefer is not None and r.max_turn_deg < 180
+        cos_min = per([math.cos(math.radians(r.max_turn_deg)) - 1e-3 if r.prefer is not None and r.max_turn_deg < 180
                        else -2.0 for r in reqs])
         leader_cost = per([0.0 if r.optional else 0.6 * self.cap for r in reqs])
 
@@ -428,11 +475,9 @@ class _Placement:
         valid = (x0 >= 0) & (y0 >= 0) & (x1 <= self.w) & (y1 <= self.h)
         valid &= ~has_region | ((x0 >= region[:, 0]) & (y0 >= region[:, 1]) & (x1 <= region[:, 2] + 0.5)
                                 & (y1 <= region[:, 3] + 0.5))
-        valid &= ~_overlaps(boxes, self.marks, 1.0).any(axis=1)
-        valid &= ~_overlaps(boxes, self.fixed, self.pad).any(axis=1)
-        ib = boxes.astype(np.int64)
-        if self.edge_ii is not None:
-            valid &= _box_sum(self.edge_ii, ib) == 0
+        ox, oy = self._integrals(boxes[valid])  # boxes off the image need no integral
+        ib = boxes.astype(np.int64) - (ox, oy, ox, oy)
+        valid &= _box_sum(self.hard_ii, ib) == 0  # no mark, outline or earlier label under it
         cos = (dirs * pref).sum(axis=1)  # the side of the label the mark touches (a corner: its diagonal)
         valid &= cos >= cos_min
         area = np.maximum((x1 - x0) * (y1 - y0), 1.0)
@@ -465,6 +510,7 @@ class _Placement:
         return drawn, long, start, end
 
 
+_LOOKAHEAD = 0.8  # cost (cap heights) of taking the best place of a label still to come
 _FAR = -1e9  # where an unplaced label's box "is": overlaps nothing
 
 
@@ -495,6 +541,13 @@ def place_labels(requests: list[LabelRequest], shape, cap: int, mark_boxes=(), f
             b, dirs = P.candidates(req, far=True)
             v, c = P.static(req, b, dirs)
             keep(i, b, v, c)
+        elif not valid[i].any() and req.region is not None:  # a full tile: its name may reach over its edges
+            x0, y0, x1, y1 = req.region
+            w, h = req.size
+            wider = dataclasses.replace(req, region=(x0 - w / 2, y0 - h / 2, x1 + w / 2, y1 + h / 2))
+            b, dirs = P.candidates(wider)
+            v, c = P.static(wider, b, dirs)
+            keep(i, b, v, c)
         else:
             keep(i, made[i][0], valid[i], cost[i])
     # the best spot each label would take alone: the others avoid it while it is still unplaced
@@ -517,28 +570,32 @@ def place_labels(requests: list[LabelRequest], shape, cap: int, mark_boxes=(), f
         req, b_all, c_all = requests[i], cands[i], costs[i]
         best, best_k, best_leader = np.inf, -1, None
         crossing = long_leader & placed_mask
+        look = home_hit[i][:, unplaced]
         for lo in range(0, len(b_all), 24):
             if c_all[lo] >= best:
                 break
-            b, c = b_all[lo:lo + 24], c_all[lo:lo + 24].copy()
-            free = ~_overlaps(b, boxes, P.pad).any(axis=1)
-            if not free.any():
-                continue
-            need, long, s, e = P.leader_ends(req, b)
-            if long.any():
-                if i not in obstacles_of:
-                    obstacles_of[i] = np.vstack([P.fixed, np.delete(P.marks, _own_marks(req, P.marks), axis=0)])
-                obstacles = np.vstack([boxes[placed_mask], obstacles_of[i]])
-                c[long] += 2.0 * cap * _segments_hit(s[long], e[long], obstacles).sum(axis=1)
-            if crossing.any():
-                c += 2.0 * cap * _segments_hit(lead_s[crossing], lead_e[crossing], b).sum(axis=0)
-            c += 0.8 * cap * home_hit[i][lo:lo + 24][:, unplaced].sum(axis=1)
-            c[~free] = np.inf
-            k = int(np.argmin(c))
-            if c[k] < best:
-                best, best_k = c[k], lo + k
-                best_leader = (s[k], e[k], bool(long[k])) if need[k] else None
-        return (None, None) if best_k < 0 else (b_all[best_k], best_leader)
+            b = b_all[lo:lo + 24]
+            c = c_all[lo:lo + 24] + _LOOKAHEAD * cap * look[lo:lo + 24].sum(axis=1)
+            c[_overlaps(b, boxes, P.pad).any(axis=1)] = np.inf
+            # the leader's penalties only add: try the cheapest first, stop when the next cannot win
+            for k in np.argsort(c, kind="stable")[:8]:
+                if c[k] >= best:
+                    break
+                need, long, s, e = P.leader_ends(req, b[k:k + 1])
+                pen = 0.0
+                if long[0]:
+                    if i not in obstacles_of:
+                        obstacles_of[i] = np.vstack([P.fixed, np.delete(P.marks, _own_marks(req, P.marks), axis=0)])
+                    obstacles = np.vstack([boxes[placed_mask], obstacles_of[i]])
+                    pen += 2.0 * cap * float(_segments_hit(s, e, obstacles).sum())
+                if crossing.any():  # an earlier leader through this box
+                    pen += 2.0 * cap * float(_segments_hit(lead_s[crossing], lead_e[crossing], b[k:k + 1]).sum())
+                if c[k] + pen < best:
+                    best, best_k = c[k] + pen, lo + k
+                    best_leader = (s[0], e[0], bool(long[0])) if need[0] else None
+        if best_k < 0:
+            return None, None
+        return b_all[best_k], best_leader
 
     def put(i: int, box, leader) -> None:
         boxes[i] = box if box is not None else _FAR
@@ -557,7 +614,7 @@ def place_labels(requests: list[LabelRequest], shape, cap: int, mark_boxes=(), f
             keep(i, b, v, c)
             home_hit[i] = np.zeros((len(cands[i]), n), bool)
             box, leader = choose(i)
-        if box is None and not requests[i].optional:
+        if box is None and not requests[i].optional and requests[i].region is None:
             box, leader = _least_bad(P, requests[i], *P.candidates(requests[i], far=True), boxes[placed_mask])
         put(i, box, leader)
     for i in order:  # one repair pass: each label with a long leader again, all the others fixed

@@ -72,6 +72,9 @@ WIDTH_MARGIN_M = 0.006
 FOOTPRINT_MARGIN_M = 0.003
 TABLE_LEVEL_M = 0.003  # surfaces this low are the table (a sheet, the marker): fingertips may touch them
 ANTIPODAL_MAX_DEG = 25.0
+MIN_CONTACT_M = 0.008  # each pad must meet the object's side along this much of its 2.1 cm width
+CONTACT_DEPTH_M = 0.002  # a side "meets" the pad within this of the outermost point
+CONTACT_BIN_M = 0.002
 YAW_STEPS = 12
 SEARCH_STEP_M = 0.005
 SEARCH_MAX = 80  # candidate points tried beyond the keypoint
@@ -287,23 +290,52 @@ def _rot(points: np.ndarray, origin, yaw: float) -> np.ndarray:
     return np.column_stack([d @ np.array([c, s]), d @ np.array([-s, c])])
 
 
+def _contact_m(t: np.ndarray, side: float, extreme: float) -> float:
+    """Length (along the fingers' width) over which the object reaches within 2 mm of ``extreme`` on one side."""
+    near = (side * t[:, 0]) >= side * extreme - CONTACT_DEPTH_M
+    if not near.any():
+        return 0.0
+    bins = np.unique(np.floor(t[near, 1] / CONTACT_BIN_M))
+    return float(len(bins) * CONTACT_BIN_M)
+
+
 def _try(cloud: _Cloud, mask, normals, frame: Frame, c_xy, yaw: float):
-    """The grasp at ``c_xy`` with axis ``yaw`` re-centred on the object's chord, or (None, why)."""
+    """The grasp at ``c_xy`` with axis ``yaw`` re-centred on the object's chord, or (None, why).
+
+    The TCP height is tried from the object's top in the fingers' band (its
+    90th percentile), then lower (median, 10th percentile: the low part of a
+    stepped object), until the pads, 1.7 cm tall about the TCP, meet a wall on
+    each side along at least :data:`MIN_CONTACT_M` of their width (a round
+    rim or a step's corner, touched at a point, lets the object turn out).
+    """
     t = _rot(cloud.target, c_xy, yaw)
     band = np.abs(t[:, 1]) <= FINGER_HALF_WIDTH_M
     if band.sum() < 3:
         return None, "the point is off the object"
-    lo, hi = float(t[band, 0].min()), float(t[band, 0].max())
-    width = hi - lo
-    if width > MAX_OPENING_M - 2 * WIDTH_MARGIN_M:
-        return None, f"too wide: {100 * width:.1f} cm across the fingers (the gripper opens {100 * MAX_OPENING_M:.0f} cm)"
+    heights = cloud.target[band, 2]
     axis = np.array([np.cos(yaw), np.sin(yaw)])
+    why = ""
+    for pct in (90, 50, 10):
+        top = float(np.percentile(heights, pct))
+        z = max(top - GRASP_BELOW_TOP_M, MIN_GRASP_TCP_M)
+        tip = z - FINGERTIP_BELOW_TCP_M
+        wall = band & (cloud.target[:, 2] >= tip + 0.003)  # what stands as high as the pads (solid below its top)
+        if wall.sum() < 3:
+            continue
+        lo, hi = float(t[wall, 0].min()), float(t[wall, 0].max())
+        width = hi - lo
+        if width > MAX_OPENING_M - 2 * WIDTH_MARGIN_M:
+            return None, (f"too wide: {100 * width:.1f} cm across the fingers (the gripper opens "
+                          f"{100 * MAX_OPENING_M:.0f} cm)")
+        extent = float(np.ptp(t[wall, 1]))
+        need = min(MIN_CONTACT_M, 0.6 * extent)
+        if min(_contact_m(t[wall], -1.0, lo), _contact_m(t[wall], 1.0, hi)) < need:
+            why = "the fingers would touch it at a point only (an edge or a rim: it would turn out of them)"
+            continue
+        break
+    else:
+        return None, why or "the point is off the object"
     centre = np.asarray(c_xy[:2], float) + axis * (lo + hi) / 2
-    t = _rot(cloud.target, centre, yaw)
-    chord = (np.abs(t[:, 1]) <= FINGER_HALF_WIDTH_M) & (np.abs(t[:, 0]) <= width / 2 + 1e-3)
-    top = float(np.percentile(cloud.target[chord, 2], 90)) if chord.any() else float(cloud.target[band, 2].max())
-    z = max(top - GRASP_BELOW_TOP_M, MIN_GRASP_TCP_M)
-    tip = z - FINGERTIP_BELOW_TCP_M
     limit = max(tip - 0.002, TABLE_LEVEL_M)
     inner, outer = MAX_OPENING_M / 2 - FOOTPRINT_MARGIN_M, MAX_OPENING_M / 2 + FINGER_DEPTH_M + FOOTPRINT_MARGIN_M
     half = FINGER_HALF_WIDTH_M + FOOTPRINT_MARGIN_M

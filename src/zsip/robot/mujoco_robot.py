@@ -236,10 +236,14 @@ class MujocoRobot:
         return out
 
     def _geom_body(self, geom: str) -> str:
+        """The body of a geom named in a planner contact (which names a body where its geom has no name)."""
         try:
             return self.model.body(int(self.model.geom_bodyid[self.model.geom(geom).id])).name
         except KeyError:
-            return ""
+            try:
+                return self.model.body(geom).name
+            except KeyError:
+                return ""
 
     def _geom_things(self, contacts) -> tuple[str, ...]:
         """The things (not robot parts) named in planner contacts ``(geom, geom, distance)``."""
@@ -249,9 +253,13 @@ class MujocoRobot:
             for name in (a, b):
                 try:
                     g = m.geom(name).id
+                    body = int(m.geom_bodyid[g])
                 except KeyError:
-                    continue
-                body = int(m.geom_bodyid[g])
+                    try:  # the planner names a body where its geom has no name
+                        body = m.body(name).id
+                    except KeyError:
+                        continue
+                    g = int(m.body_geomadr[body])
                 if body in self._robot_bodies:
                     continue
                 thing = self._thing(body, g)
@@ -364,6 +372,13 @@ class MujocoRobot:
                 first = first or (Failure.UNREACHABLE, (f"no joint solution puts the camera at {_fmt(pos)} (best "
                                                         f"{res.position_error * 1000:.0f} mm, "
                                                         f"{res.angle_error_deg:.0f} deg off)"))
+                continue
+            self.checker.sync(self.data.qpos)
+            hits = self.checker.contacts(res.q)
+            if hits:  # the arm would end in collision there (with itself or the set-up): a little nearer or further
+                first = first or (Failure.PLANNING_FAILED, "the camera pose puts the arm in collision: "
+                                  + ", ".join(sorted({h[0] for h in hits} | {h[1] for h in hits})[:4]))
+                self._note(self._geom_things(hits))
                 continue
             target = (slide, pos, res.q)
             break

@@ -116,7 +116,12 @@ class CollisionChecker:
         if static_only:
             other = np.where(mover[g1], g2, g1)
             bad &= ~self.movable_object[other]
-        return [(m.geom(int(a)).name, m.geom(int(b)).name, float(x)) for a, b, x in zip(g1[bad], g2[bad], dist[bad])]
+        return [(self._name(int(a)), self._name(int(b)), float(x)) for a, b, x in zip(g1[bad], g2[bad], dist[bad])]
+
+    def _name(self, geom: int) -> str:
+        """A geom's name, or its body's where it has none (Menagerie's link meshes are unnamed)."""
+        m = self.model
+        return m.geom(geom).name or m.body(int(m.geom_bodyid[geom])).name
 
     def valid(self, q) -> bool:
         return not self.contacts(q)

@@ -20,10 +20,39 @@ image's first row, ``v`` grows down the rows.
 
 from __future__ import annotations
 
+import functools
 import hashlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
+
+
+def _cached(fn):
+    """Memoise a builder on its arguments (arrays and lists by value): the library builds the same shapes for
+    every scene, and a scene build must stay fast."""
+    cache: dict = {}
+
+    def freeze(a):
+        if isinstance(a, np.ndarray):
+            return ("nd", a.shape, a.tobytes())
+        if isinstance(a, (list, tuple)):
+            return tuple(freeze(x) for x in a)
+        return a
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kw):
+        try:
+            key = (freeze(args), tuple(sorted((k, freeze(v)) for k, v in kw.items())))
+            hash(key)
+        except TypeError:
+            return fn(*args, **kw)
+        if key not in cache:
+            if len(cache) > 4096:
+                cache.clear()
+            cache[key] = fn(*args, **kw)
+        return cache[key]
+
+    return wrapper
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,14 +61,14 @@ class Mesh:
     faces: np.ndarray  # (m, 3) vertex indices, counter-clockwise from outside
     normals: np.ndarray  # (n, 3) unit
     uv: np.ndarray  # (n, 2) texture coordinates
-    key: str = field(default="")  # a content hash: meshes with the same key are one MuJoCo asset
 
-    def __post_init__(self):
-        if not self.key:
-            h = hashlib.blake2b(digest_size=10)
-            for a in (self.vertices, self.faces, self.uv):
-                h.update(np.ascontiguousarray(a).tobytes())
-            object.__setattr__(self, "key", h.hexdigest())
+    @functools.cached_property
+    def key(self) -> str:
+        """A content hash: meshes with the same key are one MuJoCo asset."""
+        h = hashlib.blake2b(digest_size=10)
+        for a in (self.vertices, self.faces, self.normals, self.uv):
+            h.update(np.ascontiguousarray(a).tobytes())
+        return h.hexdigest()
 
     @property
     def lo(self) -> np.ndarray:
@@ -101,6 +130,7 @@ def vertex_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ lathe
+@_cached
 def lathe(profile, n: int = 24, *, rmod=None, phase: float = 0.0, close_bottom: bool = False,
           close_top: bool = False, v_range=(0.0, 1.0)) -> Mesh:
     """A surface of revolution about z through ``profile`` [(r, z), ...] from the bottom up.
@@ -164,6 +194,7 @@ def lathe(profile, n: int = 24, *, rmod=None, phase: float = 0.0, close_bottom: 
     return merge(*caps) if len(caps) > 1 else mesh
 
 
+@_cached
 def disc(ring: np.ndarray, up: bool = True) -> Mesh:
     """A flat fan closing ``ring`` (points in order round z), facing +z (``up``) or -z; planar texture."""
     ring = np.asarray(ring, float)
@@ -192,6 +223,7 @@ _FACES = {
 }
 
 
+@_cached
 def box(half, uv: dict[str, tuple[float, float, float, float]] | None = None, centre=(0.0, 0.0, 0.0),
         faces=tuple(_FACES)) -> Mesh:
     """A box of half-sizes ``half``; ``uv`` maps a face ("+z", "-x", ...) to its rectangle (u0, v0, u1, v1)
@@ -211,6 +243,7 @@ def box(half, uv: dict[str, tuple[float, float, float, float]] | None = None, ce
     return merge(*out)
 
 
+@_cached
 def rounded_box(half, radius: float, n: int = 4, centre=(0.0, 0.0, 0.0)) -> Mesh:
     """A box with its vertical edges rounded (``radius``), flat top and bottom; planar texture on the top."""
     hx, hy, hz = half
@@ -224,6 +257,7 @@ def rounded_box(half, radius: float, n: int = 4, centre=(0.0, 0.0, 0.0)) -> Mesh
 
 
 # ------------------------------------------------------------------ plate
+@_cached
 def plate(outline, thickness: float, *, z0: float = 0.0, hole: tuple[float, float, float] | None = None,
           hole_n: int = 16, extent=None) -> Mesh:
     """A flat outline (2-D points counter-clockwise, star-shaped about its centroid or the hole) extruded
@@ -298,6 +332,7 @@ def _wall(loop: np.ndarray, z0: float, h: float, outward: bool, smooth: bool = F
 
 
 # ------------------------------------------------------------------ tube
+@_cached
 def tube(path, radius: float, n: int = 10, closed: bool = False) -> Mesh:
     """A circle of ``radius`` swept along ``path`` (N x 3 points), open ends (hidden in what they join)."""
     P = np.asarray(path, float)

@@ -35,6 +35,7 @@ colour; :func:`distractor` makes one with seeded colours.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -263,16 +264,23 @@ _PITCH, _BRICK_H = 0.008, 0.0096
 def _studs_mesh(studs: tuple[int, int], top: float, origin=(0.0, 0.0), skip=None) -> M.Mesh | None:
     """A brick's studs (4.8 mm across, 1.8 mm tall) as one mesh; ``skip(x, y)`` leaves covered ones out."""
     one = M.lathe([(0.0024, 0.0), (0.0024, 0.0018), (0.0024, 0.0018), (0.0019, 0.0018), (0.0, 0.0018)], 12)
-    out = []
+    at = []
     for i in range(studs[0]):
         for j in range(studs[1]):
             x = origin[0] + (i - (studs[0] - 1) / 2) * _PITCH
             y = origin[1] + (j - (studs[1] - 1) / 2) * _PITCH
             if skip is None or not skip(x, y):
-                out.append(one.moved(t=(x, y, top)))
-    return M.merge(*out) if out else None
+                at.append((x, y, top))
+    if not at:
+        return None
+    at = np.asarray(at)
+    k, nv = len(at), len(one.vertices)
+    return M.Mesh((one.vertices[None] + at[:, None]).reshape(-1, 3),
+                  (one.faces[None] + nv * np.arange(k)[:, None, None]).reshape(-1, 3).astype(np.int32),
+                  np.tile(one.normals, (k, 1)), np.tile(one.uv, (k, 1)))
 
 
+@M._cached
 def _brick_mesh(studs: tuple[int, int], layers: int, centre=(0.0, 0.0, 0.0), skip=None, stud: bool = True) -> M.Mesh:
     """One Lego brick (``studs`` along x, y; ``layers`` tall) centred at ``centre`` (its bottom's centre):
     a body 0.1 mm in from the grid on every side, so bricks side by side show their seam."""
@@ -290,6 +298,29 @@ def lego_brick(color, name: str, studs: tuple[int, int] = (4, 2), layers: int = 
     parts = (proxy("box", (L / 2, W / 2, H / 2), (0, 0, H / 2), rgba=color),
              visual(_brick_mesh(studs, layers), color, finish="plastic"))
     return ObjectSpec(name, description, parts, 0.0025 * studs[0] * studs[1] * layers, H)
+
+
+@functools.lru_cache(maxsize=1)
+def _bridge_bricks() -> tuple[M.Mesh, ...]:
+    """The nine bricks of :func:`lego_bridge`, in its frame: piers, deck, the two on top."""
+    pitch, h = _PITCH, _BRICK_H
+    L = 12 * pitch
+    pier = 2 * pitch
+    deck_z = 2 * h
+    px = (L - pier) / 2
+    top_a = ((-2 * pitch, -pitch), (4, 2))  # the 4x2 on the deck: centre, studs
+    top_b = ((3 * pitch, pitch), (2, 4))
+
+    def covered(x, y):
+        return any(abs(x - c[0]) < s[0] * pitch / 2 and abs(y - c[1]) < s[1] * pitch / 2 for c, s in (top_a, top_b))
+
+    bricks = [
+        _brick_mesh((2, 6), 1, (-px, 0, 0), stud=False), _brick_mesh((2, 6), 1, (-px, 0, h), stud=False),
+        _brick_mesh((2, 6), 1, (px, 0, 0), stud=False), _brick_mesh((2, 6), 1, (px, 0, h), stud=False),
+    ]
+    bricks += [_brick_mesh((4, 6), 1, (x * pitch, 0, deck_z), skip=covered) for x in (-4, 0, 4)]
+    bricks += [_brick_mesh(s, 1, (c[0], c[1], deck_z + h)) for c, s in (top_a, top_b)]
+    return tuple(bricks)
 
 
 def lego_bridge(name: str = "lego_blocks", *, rng: np.random.Generator | None = None) -> ObjectSpec:
@@ -314,20 +345,7 @@ def lego_bridge(name: str = "lego_blocks", *, rng: np.random.Generator | None = 
         proxy("box", (2 * pitch, pitch, h / 2), (-pitch * 2, -pitch, deck_z + 1.5 * h), rgba=BLUE),
         proxy("box", (pitch, 2 * pitch, h / 2), (pitch * 3, pitch, deck_z + 1.5 * h), rgba=YELLOW),
     ]
-    px = (L - pier) / 2
-    top_a = ((-2 * pitch, -pitch), (4, 2))  # the 4x2 on the deck: centre, studs
-    top_b = ((3 * pitch, pitch), (2, 4))
-
-    def covered(x, y):
-        return any(abs(x - c[0]) < s[0] * pitch / 2 and abs(y - c[1]) < s[1] * pitch / 2 for c, s in (top_a, top_b))
-
-    bricks = [
-        _brick_mesh((2, 6), 1, (-px, 0, 0), stud=False), _brick_mesh((2, 6), 1, (-px, 0, h), stud=False),
-        _brick_mesh((2, 6), 1, (px, 0, 0), stud=False), _brick_mesh((2, 6), 1, (px, 0, h), stud=False),
-    ]
-    bricks += [_brick_mesh((4, 6), 1, (x * pitch, 0, deck_z), skip=covered) for x in (-4, 0, 4)]
-    bricks += [_brick_mesh(s, 1, (c[0], c[1], deck_z + h)) for c, s in (top_a, top_b)]
-    for mesh, colour in zip(bricks, colours):
+    for mesh, colour in zip(_bridge_bricks(), colours):
         parts.append(visual(mesh, colour, finish="plastic"))
     return ObjectSpec(name, "lego blocks, colourful toy bricks, lego structure", tuple(parts), 0.035, deck_z + 2 * h)
 
@@ -450,10 +468,10 @@ CUP_COLOURS = {"white": (240, 240, 236), "blue": (120, 160, 214), "green": (150,
 
 
 def cup(name: str = "cup", radius: float = 0.042, height: float = 0.065, wall: float = 0.004, n: int = 20,
-        *, rng: np.random.Generator | None = None) -> ObjectSpec:
-    """A glazed ceramic cup with a handle (colour per seed). It collides as a floor disc and ``n`` wall
-    staves (so things fit inside it) and a handle block; it looks turned, with a rounded rim."""
-    colour = _pick(rng, CUP_COLOURS)
+        *, colour: str = "white") -> ObjectSpec:
+    """A glazed ceramic cup with a handle (``colour``: one of :data:`CUP_COLOURS`). It collides as a floor
+    disc and ``n`` wall staves (so things fit inside it) and a handle block; it looks turned, with a rounded
+    rim."""
     rgba = _rgb(*CUP_COLOURS[colour])
     parts = [proxy("cylinder", (radius, wall / 2), (0, 0, wall / 2), rgba=rgba)]
     stave = np.pi * radius / n * 1.08
@@ -488,33 +506,32 @@ def strawberry(name: str = "strawberry") -> ObjectSpec:
     in pits, a green calyx of six sepals and a short stalk at its shoulder (+x)."""
     R, L = 0.017, 0.04
     parts = [proxy("ellipsoid", (L / 2, R, R), (0, 0, R), rgba=_rgb(210, 25, 35))]
-    t = np.linspace(0.0, 1.0, 16)
-    f = t ** 0.62 * (1 - t) ** 0.2
+    t = np.linspace(0.0, 1.0, 18)
+    f = t ** 0.75 * (1 - t) ** 0.16  # a cone rounding into a broad shoulder
     f[-1] = 0.0
     prof = np.stack([R * f / f.max(), t * L], 1)
-    prof[-1] = (0.0, L * 0.985)
-    body = M.lathe(prof, 24).moved(_Ry(np.pi / 2), (-L / 2, 0, R))
+    prof[-1] = (0.0, L * 0.98)
+    body = M.lathe(prof, 28).moved(_Ry(np.pi / 2), (-L / 2, 0, R))
     parts.append(visual(body, image=textures.strawberry_skin(), finish="glossy"))
     sepals = []
-    for k in range(6):
-        a = 2 * np.pi * k / 6
-        u = np.array([0.0, np.cos(a), np.sin(a)])  # out from the axis, round the shoulder
-        s = np.linspace(0, 1, 6)[:, None]
-        spine = np.array([L / 2 - 0.001, 0, R])[None, :] + s * 0.011 * u[None, :] - s ** 2 * np.array([0.006, 0, 0])
-        spine += (s * 0.0025 * u)[:, :]
-        wdt = 0.0032 * np.sin(np.pi * np.clip(s[:, 0] * 0.95 + 0.05, 0, 1))
+    for k in range(7):
+        a = 2 * np.pi * k / 7 + 0.2
+        u = np.array([0.0, np.cos(a), np.sin(a)])  # out from the axis, lying back over the shoulder
+        s = np.linspace(0, 1, 7)[:, None]
+        spine = np.array([L / 2 - 0.0015, 0, R])[None, :] + s * 0.014 * u[None, :] - s ** 1.5 * np.array([0.007, 0, 0])
+        wdt = 0.0042 * np.sin(np.pi * np.clip(s[:, 0] * 0.9 + 0.1, 0, 1)) ** 0.7
         side = np.cross(u, [1.0, 0, 0])
         verts = np.concatenate([spine + side * wdt[:, None], spine - side * wdt[:, None]])
         n6 = len(s)
         faces = [[i, i + 1, n6 + i + 1] for i in range(n6 - 1)] + [[i, n6 + i + 1, n6 + i] for i in range(n6 - 1)]
         faces = np.array(faces, np.int32)
-        nrm = np.tile(u + np.array([0.6, 0, 0]), (len(verts), 1))
-        leaf = M.Mesh(verts + u * 0.0004, faces, nrm / np.linalg.norm(nrm, axis=1, keepdims=True),
+        nrm = np.tile(u + np.array([0.5, 0, 0]), (len(verts), 1))
+        leaf = M.Mesh(verts + u * 0.0006, faces, nrm / np.linalg.norm(nrm, axis=1, keepdims=True),
                       np.zeros((len(verts), 2)))
         sepals += [leaf, leaf.flipped()]
-    stalk = M.lathe([(0.0011, 0.0), (0.0011, 0.006), (0.0, 0.0065)], 8).moved(_Ry(np.pi / 2 - 0.3),
+    stalk = M.lathe([(0.0012, 0.0), (0.0012, 0.007), (0.0, 0.0075)], 8).moved(_Ry(np.pi / 2 - 0.35),
                                                                              (L / 2 - 0.002, 0, R))
-    parts.append(visual(M.merge(*sepals, stalk), _rgb(50, 130, 40), finish="matte"))
+    parts.append(visual(M.merge(*sepals, stalk), _rgb(60, 140, 45), finish="matte"))
     return ObjectSpec(name, "strawberry, red fruit, berry", tuple(parts), 0.015, 2 * R)
 
 
@@ -523,11 +540,11 @@ BOOK_TITLES = (("Field Notes", "A. Moreau"), ("Tides", "J. Okafor"), ("The Atlas
                ("Quiet Rooms", "M. Sato"), ("Northwind", "E. Lund"))
 
 
-def book(name: str = "book", size=(0.22, 0.15, 0.028), *, rng: np.random.Generator | None = None) -> ObjectSpec:
-    """A hardback book (x along its length, the spine on its -y side): cloth-covered boards with the title
-    and author, cream page edges showing on three sides (colour and title per seed)."""
+def book(name: str = "book", size=(0.22, 0.15, 0.028), *, colour: str = "brown",
+         rng: np.random.Generator | None = None) -> ObjectSpec:
+    """A hardback book (x along its length, the spine on its -y side): cloth-covered boards (``colour``, one
+    of :data:`BOOK_COLOURS`) with the title and author (per seed), cream page edges showing on three sides."""
     L, W, T = size
-    colour = _pick(rng, BOOK_COLOURS)
     cover_rgb = BOOK_COLOURS[colour]
     title, author = _pick(rng, BOOK_TITLES)
     atlas = textures.book_atlas(title, author, cover_rgb)
@@ -725,10 +742,14 @@ def library() -> dict[str, ObjectSpec]:
 
 def footprint_corners(spec: ObjectSpec) -> np.ndarray:
     """Corners (N x 3, body frame) of the boxes bounding each collision shape: what the object occupies."""
+    return _corners(tuple((p.shape, p.size, p.pos, p.quat) for p in spec.parts if p.collide)).copy()
+
+
+@functools.lru_cache(maxsize=1024)
+def _corners(solids) -> np.ndarray:
     out = []
-    for p in spec.parts:
-        if not p.collide:
-            continue
+    for shape, size, pos, quat in solids:
+        p = Part(shape, size, pos, quat)
         s = p.size
         if p.shape == "box":
             half = np.array(s[:3])

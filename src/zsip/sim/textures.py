@@ -134,11 +134,11 @@ def table_top(finish: str, size: tuple[int, int] = (1024, 1024)) -> np.ndarray:
         freq = rng.uniform(0.06, 0.11)
         rings = 0.5 + 0.5 * np.sin((yy[rows] + warp + rng.uniform(0, 100)) * freq
                                    + 0.004 * xx[rows] * rng.uniform(-1, 1))
-        streak = _noise((h, w), (h // 2, 12), seed + 7 * k + 3)[rows]
-        t = 0.55 * rings ** 3 + 0.45 * streak
+        streak = _noise((h, w), (h // 10, 10), seed + 7 * k + 3)[rows]  # soft streaks, nothing a detector takes for an edge
+        t = 0.5 * rings ** 3 + 0.3 * streak
         tone = rng.uniform(-0.12, 0.12)
         img[rows] = _mix(light, dark, np.clip(t + tone, 0, 1))
-        img[k : k + 2] *= 0.78  # the joint between planks
+        img[k : k + 2] *= 0.93  # the joint between planks (faint: a dark line beside the marker hides it from the detector)
     return _u8(img)
 
 
@@ -150,8 +150,8 @@ def painted_wood(rgb, size: tuple[int, int] = (128, 128), seed: int = 0) -> np.n
 @functools.lru_cache(maxsize=64)
 def _painted(rgb, size, seed) -> np.ndarray:
     h, w = size
-    grain = _noise((h, w), (h // 2, 4), seed + 11)
-    img = _mix(rgb, np.asarray(rgb) * 0.82, grain * 0.8)
+    grain = _noise((h, w), (h // 6, 3), seed + 11)
+    img = _mix(rgb, np.asarray(rgb) * 0.9, grain * 0.6)
     yy, xx = np.mgrid[0:h, 0:w]
     edge = np.minimum(np.minimum(xx, w - 1 - xx), np.minimum(yy, h - 1 - yy)) / (0.06 * w)
     img *= (0.86 + 0.14 * np.clip(edge, 0, 1))[..., None]
@@ -277,26 +277,28 @@ def tin_lid(text: str, rgb=(30, 90, 60), metal=(196, 198, 204), size: int = 320)
 
 
 @functools.lru_cache(maxsize=4)
-def strawberry_skin(size=(256, 160)) -> np.ndarray:
-    """A strawberry's skin unrolled (u round, v from the tip to the calyx): deep red, yellow seeds in pits,
-    paler towards the shoulder."""
+def strawberry_skin(size=(384, 192)) -> np.ndarray:
+    """A strawberry's skin unrolled (u round, v from the tip to the calyx): deep red, small yellow seeds in
+    darker pits, scattered on a staggered grid, paler towards the shoulder."""
     w, h = size
     v = np.linspace(0, 1, h)[:, None]
-    base = _mix((150, 10, 22), (222, 36, 40), np.clip(v * 1.4, 0, 1) * np.ones((1, w)))
-    shoulder = np.clip((v - 0.86) / 0.14, 0, 1) * np.ones((1, w))
-    base = _mix(base, (236, 150, 120), shoulder)
-    spots = _noise((h, w), (10, 16), 23)
-    base *= (0.88 + 0.2 * spots)[..., None]
+    base = _mix((160, 12, 24), (214, 30, 38), np.clip(v * 1.3, 0, 1) * np.ones((1, w)))
+    shoulder = np.clip((v - 0.88) / 0.12, 0, 1) * np.ones((1, w))
+    base = _mix(base, (230, 120, 100), shoulder)
+    spots = _noise((h, w), (12, 20), 23)
+    base *= (0.9 + 0.16 * spots)[..., None]
     img = Image.fromarray(_u8(base))
     d = ImageDraw.Draw(img)
-    rows = 11
+    rng = np.random.default_rng(29)
+    rows = 16
     for i in range(rows):
-        y = (i + 0.5) / rows * h * 0.9
-        n = 14
+        y = (i + 0.6) / rows * h * 0.88
+        n = 22
         for j in range(n):
-            x = (j + 0.5 * (i % 2)) / n * w
-            d.ellipse([x - 5, y - 4, x + 5, y + 4], fill=(120, 8, 18))  # the pit
-            d.ellipse([x - 2.5, y - 3, x + 2.5, y + 1.5], fill=(236, 210, 90))  # the seed
+            x = (j + 0.5 * (i % 2) + rng.uniform(-0.15, 0.15)) / n * w
+            yy = y + rng.uniform(-1.5, 1.5)
+            d.ellipse([x - 3.2, yy - 2.6, x + 3.2, yy + 2.6], fill=(130, 8, 20))  # the pit
+            d.ellipse([x - 1.4, yy - 1.9, x + 1.4, yy + 0.9], fill=(232, 206, 96))  # the seed
     return np.asarray(img)
 
 

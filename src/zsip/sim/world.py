@@ -69,6 +69,9 @@ CAM2_POS = (0.40, 0.64, 0.28)
 
 #: the marker's black square side (m) and where its centre lies on the table
 MARKER_SIZE = 0.09
+#: the white paper round the black square (m): 2 cm keeps the square clear of a wood grain's edges, which
+#: with a 1 cm margin merged with it in the detector's threshold on some tables
+MARKER_BORDER = 0.02
 MARKER_POS = (0.255, -0.235)
 MARKER_ID = 0
 
@@ -418,8 +421,45 @@ def _add_room(spec: mujoco.MjSpec, config: WorldConfig, look: Look | None = None
     spec.stat.center = [0.4, 0.0, 0.2]
 
 
-def build_spec(placed: list[Placed], config: WorldConfig | None = None) -> mujoco.MjSpec:
-    """The whole scene as an ``MjSpec``: room, table, marker, Panda, and ``placed`` objects."""
+#: the contact shadow's layers under an object: how far each reaches past its footprint (m, for an object
+#: 3 cm tall); each darkens what is under it by :data:`SHADOW_ALPHA`, so the middle is about 16 % darker
+#: than the table and the rim 8 %. The layers are flat ellipses through the footprint's corners' reach (no
+#: corners), one mesh per object: one translucent draw a frame (on a CPU each costs its pixels' blending)
+SHADOW_LAYERS = (0.010, 0.004)
+SHADOW_ALPHA = 0.085
+
+
+def _add_contact_shadows(spec: mujoco.MjSpec, placed: list[Placed]) -> None:
+    """The soft shadows' layers, one world geom per layer and object (placed at each render: :meth:`World._update`)."""
+    from zsip.sim import meshes
+
+    spec.add_material(name="shadow", rgba=[0.0, 0.0, 0.0, SHADOW_ALPHA], specular=0.0, shininess=0.0, reflectance=0.0)
+    for p in placed:
+        obj = p.spec
+        if obj.static or obj.height < 0.003:  # a sheet or a coin lies flat: no shadow to speak of
+            continue
+        corners = lib.footprint_corners(obj)
+        lo, hi = corners[:, :2].min(0), corners[:, :2].max(0)
+        half = (hi - lo) / 2
+        solid = [q for q in obj.parts if q.collide]
+        round_ = max(solid, key=lambda q: float(np.prod(q.size))).shape in ("cylinder", "ellipsoid", "sphere")
+        scale = float(np.clip(obj.height / 0.03, 0.6, 1.6))
+        reach = half * (1.0 if round_ else 1.2)
+        a = np.linspace(0, 2 * np.pi, 28, endpoint=False)
+        layers = []
+        for k, grow in enumerate(SHADOW_LAYERS):
+            g = grow * scale
+            ring = np.stack([(reach[0] + g) * np.cos(a), (reach[1] + g) * np.sin(a), np.full(len(a), 0.0002 * k)], 1)
+            layers.append(meshes.disc(ring))
+        name = f"shadow/{obj.name}/0"
+        geom = spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, pos=[0.0, 0.0, -1.0],
+                                       material="shadow", contype=0, conaffinity=0, group=SHADOW_GROUP, density=0.0)
+        geom.meshname = _mesh_asset(spec, meshes.merge(*layers))
+        geom.castshadow = False
+
+
+def build_spec(placed: list[Placed], config: WorldConfig | None = None, look: Look | None = None) -> mujoco.MjSpec:
+    """The whole scene as an ``MjSpec``: room, table, marker, Panda, and ``placed`` objects, in ``look``."""
     config = config or WorldConfig()
     names = [p.spec.name for p in placed]
     dup = {n for n in names if names.count(n) > 1}
@@ -434,14 +474,16 @@ def build_spec(placed: list[Placed], config: WorldConfig | None = None) -> mujoc
     # objects at rest sleep (MuJoCo's island sleeping): they cost nothing until the awake,
     # actuated arm touches them or their pose is set, which wakes them exactly as if they had been awake
     spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
-    _add_room(spec, config)
+    _add_room(spec, config, look)
     panda = _panda_spec().copy()
     panda.body("hand").first_camera().fovy = config.cam1_fovy
     spec.attach(panda, prefix="panda/", frame=spec.worldbody.add_frame(pos=[0, 0, 0]))
-    marker = lib.aruco_marker(MARKER_ID, MARKER_SIZE)
+    marker = lib.aruco_marker(MARKER_ID, MARKER_SIZE, MARKER_BORDER)
     _add_object(spec, Placed(marker, (MARKER_POS[0], MARKER_POS[1], 0.0)))
     for p in placed:
         _add_object(spec, p)
+    if config.contact_shadows and not config.shadows:
+        _add_contact_shadows(spec, placed)
     return spec
 
 
@@ -453,7 +495,7 @@ class _SharedContextView(mujoco.Renderer):
     buffer. Closing it leaves the contexts to ``base``.
     """
 
-    def __init__(self, base: mujoco.Renderer, height: int, width: int):  # noqa: D107 - no Renderer.__init__: no new context
+    def __init__(self, base: mujoco.Renderer, height: int, width: int):  # no Renderer.__init__: no new context
         self.__dict__.update(base.__dict__)
         self._width, self._height = width, height
         self._rect = mujoco.MjrRect(0, 0, width, height)
@@ -480,17 +522,19 @@ class World:
     (``"eraser/text"``) in build order.
     """
 
-    def __init__(self, placed: list[Placed], config: WorldConfig | None = None):
+    def __init__(self, placed: list[Placed], config: WorldConfig | None = None, look: Look | None = None):
         self.config = config or WorldConfig()
+        self.look = look or Look()
         self.placed = list(placed)
         self.objects: dict[str, lib.ObjectSpec] = {p.spec.name: p.spec for p in placed}
         # the spec is not kept: after compiling it holds a second copy of every mesh (70 MB a scene)
-        self.model = build_spec(self.placed, self.config).compile()
+        self.model = build_spec(self.placed, self.config, self.look).compile()
         self.data = mujoco.MjData(self.model)
         self._renderer: mujoco.Renderer | None = None
         self._detail_renderers: dict[int, mujoco.Renderer] = {}
         self._detail_depth = 0  # renders at a detail scale under way (the offscreen buffer is grown for them)
         self._index_labels()
+        self._index_shadows()
         self._arm_qadr = np.array([self.model.jnt_qposadr[self.model.joint(j).id] for j in ARM_JOINTS])
         self._finger_qadr = np.array([self.model.jnt_qposadr[self.model.joint(j).id] for j in FINGER_JOINTS])
         self.reset()
@@ -681,9 +725,63 @@ class World:
             if self._detail_depth == 0:
                 r.resize_buffer(self.config.width, self.config.height)
 
+    def _index_shadows(self) -> None:
+        """Each contact-shadow geom's object: (body id, footprint centre in the body frame, shift away from the
+        sun in the base frame, layer, rest height, alpha)."""
+        m = self.model
+        self._shadows: dict[int, tuple] = {}
+        by_name = {p.spec.name: p for p in self.placed}
+        # the shadow falls a little the way the sun shines, by an eighth of the object's height
+        away = np.asarray(self.look.sun_dir[:2], float)
+        away = away / max(np.linalg.norm(away), 1e-9)
+        for gid in range(m.ngeom):
+            name = m.geom(gid).name
+            if not name.startswith("shadow/"):
+                continue
+            _, obj, k = name.split("/")
+            spec = by_name[obj].spec
+            corners = lib.footprint_corners(spec)
+            centre = (corners[:, :2].min(0) + corners[:, :2].max(0)) / 2
+            # the compiler moved the mesh to its own centre and axes and put the geom where it was: keep that
+            local = m.geom_pos[gid] - [0.0, 0.0, -1.0]
+            Rg = np.zeros(9)
+            mujoco.mju_quat2Mat(Rg, m.geom_quat[gid])
+            self._shadows[gid] = (m.body(obj).id, centre + local[:2], away * 0.12 * spec.height, local[2],
+                                  Rg.reshape(3, 3), float(by_name[obj].pos[2]), float(m.mat_rgba[m.geom_matid[gid]][3]))
+        self._no_shadow_option = mujoco.MjvOption()
+        self._no_shadow_option.geomgroup[SHADOW_GROUP] = 0
+
+    def _place_shadows(self, scene: mujoco.MjvScene) -> None:
+        """Put each contact shadow under its object as it is now; fade it as the object rises or tips."""
+        d = self.data
+        for i in range(scene.ngeom):
+            g = scene.geoms[i]
+            info = self._shadows.get(int(g.objid)) if g.objtype == mujoco.mjtObj.mjOBJ_GEOM else None
+            if info is None:
+                continue
+            body, off, shift, dz, Rg, z0, alpha = info
+            R = d.xmat[body].reshape(3, 3)
+            p = d.xpos[body]
+            c, s = R[0, 0], R[1, 0]
+            n = np.hypot(c, s) or 1.0
+            c, s = c / n, s / n
+            upright = np.clip((R[2, 2] - 0.92) / 0.06, 0.0, 1.0)
+            resting = np.clip(1.0 - min(p[2] - z0, p[2]) / 0.03, 0.0, 1.0)
+            g.pos[:] = (p[0] + c * off[0] - s * off[1] + shift[0], p[1] + s * off[0] + c * off[1] + shift[1],
+                        p[2] + 0.0003 + dz)
+            g.mat[:] = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ Rg
+            g.rgba[3] = alpha * upright * resting
+
     def _update(self, cid: int, r: mujoco.Renderer | None = None) -> None:
         r = r or self.renderer
-        r.update_scene(self.data, camera=cid)
+        # contact shadows are for the eye: out of depth and segmentation images
+        plain = not (getattr(r, "_depth_rendering", False) or getattr(r, "_segmentation_rendering", False))
+        if self._shadows and not plain:
+            r.update_scene(self.data, camera=cid, scene_option=self._no_shadow_option)
+        else:
+            r.update_scene(self.data, camera=cid)
+            if self._shadows:
+                self._place_shadows(r.scene)
         flags = r.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.config.shadows
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
@@ -725,6 +823,44 @@ class World:
                 m.geom_group[:] = saved
         ids = np.where(raw[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), raw[..., 0], -1)
         return self._geom_label[ids]
+
+    def render_alone(self, name: str, elevation_deg: float = -50.0, azimuth_deg: float = 25.0,
+                     fill: float = 0.85) -> np.ndarray:
+        """RGB of object ``name`` alone on the table (nothing else drawn: no robot, no other object), seen
+        from a free camera aimed at it from ``elevation_deg`` and ``azimuth_deg`` (MuJoCo's: 0 looks from
+        the robot's side) and close enough that it fills about ``fill`` of the image's height: how a person
+        checks that the object looks like what it is (the contact sheet of ``zsip render``)."""
+        self._check_object(name)
+        m, d = self.model, self.data
+        bid = m.body(name).id
+        mine = m.geom_bodyid == bid
+        keep = mine | np.isin(np.arange(m.ngeom), [m.geom("table").id])
+        saved = m.geom_group.copy()
+        m.geom_group[~keep & (m.geom_group != HIDDEN_GROUP)] = 5  # a group no option draws
+        try:
+            ids = np.flatnonzero(mine & (saved != HIDDEN_GROUP))
+            lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+            for g in ids:  # the drawn geoms' bounding spheres are enough to frame it
+                c, r = d.geom_xpos[g], m.geom_rbound[g]
+                lo, hi = np.minimum(lo, c - r), np.maximum(hi, c + r)
+            centre = (lo + hi) / 2
+            radius = max(float(np.max(hi - lo)) / 2, 0.008)
+            cam = mujoco.MjvCamera()
+            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+            cam.lookat[:] = centre
+            cam.elevation, cam.azimuth = elevation_deg, azimuth_deg
+            cam.distance = radius / np.tan(np.radians(self.config.cam1_fovy) / 2) / fill
+            r = self.renderer
+            r.update_scene(d, camera=cam)
+            if self._shadows:
+                self._place_shadows(r.scene)
+            r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+            r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+            r.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+            r.scene.flags[mujoco.mjtRndFlag.mjRND_HAZE] = 0
+            return r.render().copy()
+        finally:
+            m.geom_group[:] = saved
 
     def render(self, camera: str = "cam1", depth: bool | None = None, scale: int = 1) -> Frame:
         """RGB, depth (cam1 only unless asked), segmentation and camera of one view, at the current state.

@@ -16,9 +16,10 @@ for _mod in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
     importlib.import_module(f"{__name__}.{_mod.name}")
 
 
-def build_scene(task_id: str, seed: int = 0, config=None) -> Scene:
-    """The scene of ``task_id`` for ``seed`` (see :meth:`Task.build`)."""
-    return get_task(task_id).build(seed, config)
+def build_scene(task_id: str, seed: int = 0, config=None, clutter: int | None = None) -> Scene:
+    """The scene of ``task_id`` for ``seed`` with at most ``clutter`` distractors (None: the default level;
+    see :meth:`Task.build`)."""
+    return get_task(task_id).build(seed, config, clutter)
 
 
 __all__ = ["Answer", "Goal", "OracleAnnotation", "Scene", "Task", "build_scene", "get_task", "register", "registry"]

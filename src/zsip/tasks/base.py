@@ -14,7 +14,7 @@ import numpy as np
 
 from zsip.errors import UnknownNameError, ZsipError
 from zsip.sim.poses import quat_from_matrix, rotation_between, yaw_of
-from zsip.sim.world import CAM2_HOLD_POINT, CAM2_POS, Placed, World, WorldConfig
+from zsip.sim.world import CAM2_HOLD_POINT, CAM2_POS, Look, Placed, World, WorldConfig
 from zsip.tasks.grading import COMMON_OBJECTS, Verdict, grade, normalise  # noqa: F401 (normalise re-exported)
 from zsip.types import Action, Pose, Vec3
 
@@ -160,6 +160,8 @@ class Task(ABC):
     #: how far (m) the whole arrangement may shift and turn between seeds
     jitter_xy: ClassVar[float] = 0.03
     jitter_yaw: ClassVar[float] = np.radians(20)
+    #: distractor kinds this task has no room for (``zsip.sim.objects.DISTRACTORS``; see ``tasks.clutter``)
+    distractor_exclude: ClassVar[tuple[str, ...]] = ()
 
     # -------------------------------------------------- for subclasses
     @abstractmethod
@@ -219,30 +221,67 @@ class Task(ABC):
     #: centre of the arrangement before jitter (base frame, table top)
     origin: ClassVar[tuple[float, float]] = (0.46, 0.0)
 
-    def build(self, seed: int = 0, config: WorldConfig | None = None) -> Scene:
-        """The scene of ``seed``: same seed, same scene; different seeds move and turn things."""
-        placed, info = self._layout(seed)
+    def build(self, seed: int = 0, config: WorldConfig | None = None, clutter: int | None = None) -> Scene:
+        """The scene of ``seed``: same seed, same scene; different seeds move and turn things, change colours,
+        the table and the light, and the desk clutter.
+
+        ``clutter`` is the most distractors the scene gets (None: the paper-like
+        :data:`zsip.tasks.clutter.DEFAULT_CLUTTER`; 0: the task's objects alone).
+        The task's own objects are the same at every clutter level.
+        """
+        placed, info, look = self._layout(seed, clutter)
         cfg = config or WorldConfig(shadows=self.shadows)
-        world = World(placed, cfg)
+        world = World(placed, cfg, look)
         initial = world.object_poses()
         return Scene(self, int(seed), world, self.annotate(world, info), info, initial)
 
-    def facts(self, seed: int = 0) -> dict:
+    def facts(self, seed: int = 0, clutter: int | None = None) -> dict:
         """The per-seed facts of ``seed``'s scene (the word printed, the language ...), without building a world."""
-        return self._layout(seed)[1]
+        return self._layout(seed, clutter)[1]
 
-    def _layout(self, seed: int) -> tuple[list[Placed], dict]:
+    def _layout(self, seed: int, clutter: int | None = None) -> tuple[list[Placed], dict, Look]:
+        from zsip.tasks.clutter import DEFAULT_CLUTTER, PlannedScene, place_distractors
+
         if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
             raise ZsipError(f"seed must be a non-negative integer, got {seed!r}")
+        clutter = DEFAULT_CLUTTER if clutter is None else clutter
+        if not isinstance(clutter, (int, np.integer)) or isinstance(clutter, bool) or clutter < 0:
+            raise ZsipError(f"clutter must be a non-negative integer (0: no distractors), got {clutter!r}")
         rng = np.random.default_rng([int(seed), _stable_hash(self.id)])
         origin = np.array(self.origin) + rng.uniform(-self.jitter_xy, self.jitter_xy, 2)
         yaw = float(rng.uniform(-self.jitter_yaw, self.jitter_yaw))
         info: dict = {}
-        return self.layout(rng, origin, yaw, info), info
+        placed = self.layout(rng, origin, yaw, info)
+        # the look and the clutter draw from streams of their own: the task's objects do not depend on them
+        look = Look.draw(_stream(seed, self.id, 2), vary_sun_direction=not self.shadows)
+        extra: list[Placed] = []
+        if clutter:
+            steps = self.annotate(PlannedScene(placed), info).steps
+            views = [s.pose.pos for s in steps if s.kind == "observe"]
+            extra = place_distractors(placed, steps, _stream(seed, self.id, 1), int(clutter), exclude_kinds=self.distractor_exclude,
+                                      exclude_colours=self._colour_words(placed), shadows=self.shadows, views=views)
+        info["distractors"] = [p.spec.name for p in extra]
+        info["table"] = look.table
+        return placed + extra, info, look
+
+    def _colour_words(self, placed: list[Placed]) -> set[str]:
+        """The colours a distractor block may not take: those the query names and those of the task's objects."""
+        from zsip.perception.segment import ObjectInfo, colour_words
+
+        words = colour_words(self.query)
+        words |= {ObjectInfo.from_spec(p.spec).colour for p in placed}
+        return {w for w in words if w}
 
 
 def _stable_hash(text: str) -> int:
     return int.from_bytes(text.encode(), "little") % (2**31)
+
+
+def _stream(seed: int, task_id: str, k: int) -> np.random.Generator:
+    """Random stream ``k`` of a task's seed (1: its clutter, 2: its look), one for every task id."""
+    import zlib
+
+    return np.random.default_rng([int(seed), zlib.crc32(task_id.encode()), k])
 
 
 def rot2(yaw: float) -> np.ndarray:

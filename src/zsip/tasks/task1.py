@@ -34,12 +34,12 @@ class Task1(Task):
     goal = Goal("paperclip_box", occluders=("eraser",))
 
     def layout(self, rng, origin, yaw, info):
-        box = lib.paperclip_box()
         offset = (rng.uniform(-0.005, 0.005), 0.0)
         dyaw = rng.uniform(-np.radians(3), np.radians(3))
+        box = lib.paperclip_box(rng=rng)  # its colour, the eraser's sleeve: drawn after the poses
         return [
             Placed(box, at(origin, yaw, (0, 0)), yaw),
-            Placed(lib.eraser(), at(origin, yaw, offset, box.height), yaw + dyaw),
+            Placed(lib.eraser(rng=rng), at(origin, yaw, offset, box.height), yaw + dyaw),
         ]
 
     def annotate(self, world, info):

@@ -43,11 +43,11 @@ class Task2(Task):
     origin = (0.44, 0.05)
 
     def layout(self, rng, origin, yaw, info):
-        tin = lib.tin()
         side = np.array([-SHADOW_DIR[1], SHADOW_DIR[0]])
         d = 0.04 + rng.uniform(0.023, 0.045)
         p = origin + SHADOW_DIR * d + side * rng.uniform(-0.01, 0.01)
         heading = np.arctan2(SHADOW_DIR[1], SHADOW_DIR[0]) + rng.uniform(-0.35, 0.35) + np.pi * rng.integers(2)
+        tin = lib.tin(rng=rng)  # its label's brand and colour: drawn after the poses
         return [
             Placed(tin, (float(origin[0]), float(origin[1]), 0.0), yaw),
             Placed(lib.screw(), (float(p[0]), float(p[1]), 0.0), float(heading)),

@@ -35,15 +35,22 @@ class Task3(Task):
     goal = Goal("pen_drive", occluders=("lego_blocks",))
 
     def layout(self, rng, origin, yaw, info):
-        bridge = lib.lego_bridge()
         drive = at(origin, yaw, (rng.uniform(-0.005, 0.005), rng.uniform(-0.003, 0.003)))
         loose = [
-            (lib.lego_brick(lib.BLUE, "brick_blue"), (-0.085, rng.uniform(-0.03, 0.0))),
-            (lib.lego_brick(lib.YELLOW, "brick_yellow", (2, 2)), (0.08, rng.uniform(0.0, 0.03))),
+            ((lib.LEGO["blue"], "brick_blue", (4, 2)), (-0.085, rng.uniform(-0.03, 0.0))),
+            ((lib.LEGO["yellow"], "brick_yellow", (2, 2)), (0.08, rng.uniform(0.0, 0.03))),
         ]
-        out = [Placed(lib.pen_drive(), drive, yaw + rng.uniform(-0.05, 0.05)), Placed(bridge, at(origin, yaw, (0, 0)), yaw)]
-        for spec, xy in loose:
-            out.append(Placed(spec, at(origin, yaw, xy), yaw + rng.uniform(-0.6, 0.6)))
+        drive_yaw = yaw + rng.uniform(-0.05, 0.05)
+        turns = [rng.uniform(-0.6, 0.6) for _ in loose]
+        # drawn after the poses above, so those stay what they were: a third loose brick beyond the yellow
+        # one (clear of the push, which moves the bridge across its width), the bridge's and the drive's colours
+        loose.append(((lib.LEGO["red"], "brick_red", (3, 2)), (0.085, rng.uniform(-0.045, -0.025))))
+        turns.append(rng.uniform(-0.6, 0.6))
+        bridge = lib.lego_bridge(rng=rng)
+        out = [Placed(lib.pen_drive(rng=rng), drive, drive_yaw), Placed(bridge, at(origin, yaw, (0, 0)), yaw)]
+        for ((colour, name, studs), xy), turn in zip(loose, turns):
+            out.append(Placed(lib.lego_brick(colour, name, studs, description=f"{name.split('_')[1]} lego brick, "
+                                             "lego block, toy brick"), at(origin, yaw, xy), yaw + turn))
         return out
 
     def annotate(self, world, info):

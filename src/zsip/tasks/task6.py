@@ -28,7 +28,7 @@ class Task6(Task):
     def layout(self, rng, origin, yaw, info):
         word = str(rng.choice(WORDS))
         info["text"] = word
-        return [Placed(lib.eraser(word), at(origin, yaw, (0, 0)), yaw)]
+        return [Placed(lib.eraser(word, rng=rng), at(origin, yaw, (0, 0)), yaw)]
 
     def answer_for(self, scene):
         word = scene.info["text"]

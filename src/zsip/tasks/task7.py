@@ -43,7 +43,7 @@ class Task7(Task):
         info["text"] = PHRASES[language][0].replace("\n", " ")
         y = 0.025 + GAP + SIDE[1] / 2
         return [
-            Placed(lib.eraser(PHRASES[language][0]), at(origin, yaw, (0, 0)), yaw),
+            Placed(lib.eraser(PHRASES[language][0], rng=rng), at(origin, yaw, (0, 0)), yaw),
             Placed(lib.block("red_block", lib.RED, SIDE, "red block"), at(origin, yaw, (0, y)), yaw),
             Placed(lib.block("yellow_block", lib.YELLOW, SIDE, "yellow block"), at(origin, yaw, (0, -y)), yaw),
         ]

@@ -40,10 +40,9 @@ class Task8(Task):
     # seeing the strawberry's top through the gap is enough to name it
     goal = Goal("strawberry", occluders=("book",), min_fraction=0.25)
     origin = (0.55, 0.0)
+    distractor_exclude = ("mug",)  # a second cup-like thing beside the cup would make "the cup" ambiguous
 
     def layout(self, rng, origin, yaw, info):
-        cup = lib.cup(radius=CUP_R, height=CUP_H)
-        book = lib.book(size=BOOK)
         # book's underside passes through the far rim's top edge and rises towards the robot
         far_rim = np.array([CUP_R, 0.0])
         s_rim = CUP_H / np.sin(BOOK_TILT)  # along the underside, from its lower edge to the rim
@@ -54,9 +53,12 @@ class Task8(Task):
         quat = quat_multiply(yaw_quat(yaw + np.pi), quat_about((0.0, 1.0, 0.0), -BOOK_TILT))
         info["book_tilt_deg"] = float(np.degrees(BOOK_TILT))
         info["yaw"] = float(yaw)
+        berry_yaw = float(rng.uniform(-np.pi, np.pi))
+        cup = lib.cup(radius=CUP_R, height=CUP_H)  # white, and the book brown, as in the paper
+        book = lib.book(size=BOOK, rng=rng)  # its title: drawn after the poses
         return [
             Placed(cup, at(origin, yaw, (0, 0)), yaw + np.pi / 2),
-            Placed(lib.strawberry(), at(origin, yaw, (0, 0), 0.004), float(rng.uniform(-np.pi, np.pi))),
+            Placed(lib.strawberry(), at(origin, yaw, (0, 0), 0.004), berry_yaw),
             Placed(book, at(origin, yaw, centre, z), quat=quat),
         ]
 

@@ -29,6 +29,7 @@ from zsip.vlm.base import (
     VLMSettings,
     encode_image,
 )
+from zsip.vlm.cache import CachedVLM, ResponseCache
 from zsip.vlm.errors import (
     MissingAPIKey,
     ReplayMiss,
@@ -40,6 +41,7 @@ from zsip.vlm.errors import (
     VLMTimeout,
 )
 from zsip.vlm.factory import PROVIDERS, accepted_forms, make_vlm, parse_spec, register_provider
+from zsip.vlm.ratelimit import PUBLISHED_LIMITS, RateLimit
 from zsip.vlm.replay import RecordingVLM, ReplayVLM
 from zsip.vlm.retry import RetryPolicy
 from zsip.vlm.structured import (
@@ -55,8 +57,10 @@ from zsip.vlm.usage import DEFAULT_PRICES, Price, PriceTable, Usage, UsageTotals
 __all__ = [
     "DEFAULT_PRICES",
     "PROVIDERS",
+    "PUBLISHED_LIMITS",
     "VLM",
     "BaseVLM",
+    "CachedVLM",
     "ImagePart",
     "JsonSchema",
     "Message",
@@ -65,9 +69,11 @@ __all__ = [
     "Price",
     "PriceTable",
     "ProviderReply",
+    "RateLimit",
     "RecordingVLM",
     "ReplayMiss",
     "ReplayVLM",
+    "ResponseCache",
     "RetryPolicy",
     "StructuredResult",
     "TextPart",

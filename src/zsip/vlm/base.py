@@ -44,6 +44,7 @@ from typing import Any, ClassVar, Literal, Protocol, Self, runtime_checkable
 
 import numpy as np
 
+from zsip.vlm import callstats, ratelimit
 from zsip.vlm.errors import MissingAPIKey, VLMError, VLMSpecError
 from zsip.vlm.retry import RetryPolicy, call_with_retries
 from zsip.vlm.usage import PriceTable, Usage, UsageTracker, estimate_text_tokens, openai_image_tokens
@@ -278,6 +279,7 @@ class VLMReply:
     attempts: int = 1
     wall_s: float = 0.0
     replayed: bool = False
+    cached: bool = False  # served by the response cache (zsip.vlm.cache): no model was called
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -331,6 +333,10 @@ class VLMSettings:
     image_detail: str = "auto"  # auto | low | high
     image_format: str = "png"  # png | jpeg
     prices: PriceTable | dict[str, Any] | str | Path | None = None  # a table, {model: (in, out)}, or a JSON file
+    #: requests and tokens per minute this client keeps to, with every other user of its provider and key
+    #: (a zsip.vlm.ratelimit.RateLimit, a mapping of its fields, or "RPM/TPM"); None: the process's setting,
+    #: else the provider's published default (hosted providers on their own endpoint only)
+    rate_limit: Any = None
 
     @classmethod
     def field_names(cls) -> set[str]:
@@ -399,6 +405,9 @@ class BaseVLM(ABC):
     #: what a prompt adds when this client is sent the reply's JSON schema (where the reader finds it); None: default
     schema_note: ClassVar[str | None] = None
     free: ClassVar[bool] = False  # tokens cost nothing (a local model)
+    #: a provider's service whose published rate limits apply by default (zsip.vlm.ratelimit); any client
+    #: keeps to its own ``rate_limit`` setting
+    hosted: ClassVar[bool] = False
     #: what ``provider:ARG`` must give, e.g. ``"a model name: openai:MODEL, e.g. openai:gpt-4o"``;
     #: empty: :meth:`from_spec` passes ``ARG`` on as it is, even when empty
     spec_needs: ClassVar[str] = ""
@@ -484,24 +493,40 @@ class BaseVLM(ABC):
         )
         attempts = 0
         latency = 0.0
+        limiter = self.rate_limiter()
+        reserved = ""
+        if limiter is not None:  # what the provider counts against the budget: the input and the output limit
+            tokens = sum(estimate_text_tokens(m.text) for m in msgs) + sum(self.image_tokens(p) for m in msgs
+                                                                           for p in m.images) + max_tokens
 
         def once() -> ProviderReply:
-            nonlocal attempts, latency
+            nonlocal attempts, latency, reserved
             attempts += 1
+            if limiter is not None:  # every attempt: the server counts retries too
+                reserved = limiter.acquire(tokens)
             t = time.perf_counter()
             try:
                 out = self._send(msgs, json_schema=json_schema, temperature=temperature, max_tokens=max_tokens,
                                  question=question)
             except VLMError as exc:  # before the retry policy logs it: a server may echo the key back
                 scrub_secrets(exc, self._secrets())
+                if limiter is not None and getattr(exc, "status", None) == 429:
+                    limiter.rate_limited(getattr(exc, "retry_after", None))  # all users of the key back off
                 raise
             latency = time.perf_counter() - t
             return out
 
         t0 = time.perf_counter()
-        got = call_with_retries(once, self.settings.retry, what=self.spec)
+        try:
+            got = call_with_retries(once, self.settings.retry, what=self.spec)
+        except BaseException:
+            callstats.note(attempts=attempts, model_wall_s=time.perf_counter() - t0)
+            raise
         wall = time.perf_counter() - t0
+        callstats.note(model_calls=1, attempts=attempts, model_wall_s=wall)
         usage = self._fill_usage(got.usage, msgs, got.text)
+        if limiter is not None:
+            limiter.settle(reserved, usage.total_tokens)
         model = got.model or self.model
         cost = self.usage.add(model, usage, latency)
         log.debug(
@@ -513,6 +538,24 @@ class BaseVLM(ABC):
             text=got.text, usage=usage, latency_s=latency, model=model, provider=self.provider,
             raw=got.raw, cost_usd=cost, attempts=attempts, wall_s=wall,
         )
+
+    def rate_limiter(self) -> ratelimit.Limiter | None:
+        """The limiter this client's requests wait for (:mod:`zsip.vlm.ratelimit`), or ``None``: no limit."""
+        own = self.settings.rate_limit
+        if own is None and not self.hosted:
+            return None
+        base_url = getattr(self, "base_url", None)
+        limit = ratelimit.limit_for(self.provider, base_url, own)
+        if limit is None:
+            return None
+        ident = self.__dict__.get("_rate_ident")
+        if ident is None:
+            try:
+                key = self._key() if callable(getattr(self, "_key", None)) else ""
+            except VLMError:
+                key = ""
+            ident = self._rate_ident = ratelimit.identity(self.provider, base_url, key)
+        return ratelimit.Limiter(ident, limit)
 
     #: the environment variables that may hold this client's key (their values are scrubbed from errors)
     secret_envs: ClassVar[tuple[str, ...]] = ()

@@ -21,7 +21,7 @@ arguments are the :class:`~zsip.vlm.base.VLMSettings` fields (``temperature``,
 ``max_tokens``, ``timeout_s``, ``retry``, ``image_max_side``, ``image_detail``,
 ``prices``, …) and the provider's own (``base_url``, ``api_key_env``,
 ``structured``, ``device``, …). ``record=PATH`` wraps the client in a
-:class:`~zsip.vlm.replay.RecordingVLM`.
+:class:`~zsip.vlm.replay.RecordingVLM`; ``cache=WHERE`` in a :class:`~zsip.vlm.cache.CachedVLM`.
 
 A row's constructor is ``"module:attr"`` (imported only when used, so no SDK
 is imported before it is needed) or a callable; it is called as
@@ -169,8 +169,10 @@ def _resolve(info: ProviderInfo) -> Callable[..., Any]:
         raise VLMError(f"{module!r} defines no {attr!r} for the {info.name!r} VLM provider") from exc
 
 
-def make_vlm(spec: str | VLM, *, record: str | Path | None = None, **settings: Any) -> VLM:
-    """A VLM client from its string (see the module docstring); ``record=PATH`` records every call."""
+def make_vlm(spec: str | VLM, *, record: str | Path | None = None, cache: str | Path | None = None,
+             **settings: Any) -> VLM:
+    """A VLM client from its string (see the module docstring); ``record=PATH`` records every call;
+    ``cache=WHERE`` answers a request asked before from the response cache there (:mod:`zsip.vlm.cache`)."""
     if not isinstance(spec, str):
         if isinstance(spec, VLM):
             vlm = spec
@@ -190,4 +192,8 @@ def make_vlm(spec: str | VLM, *, record: str | Path | None = None, **settings: A
         from zsip.vlm.replay import RecordingVLM
 
         vlm = RecordingVLM(vlm, record)
+    if cache is not None:
+        from zsip.vlm.cache import with_cache
+
+        vlm = with_cache(vlm, cache)
     return vlm

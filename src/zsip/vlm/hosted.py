@@ -67,6 +67,7 @@ class HostedVLM(BaseVLM):
     """A provider reached through its official SDK; ``structured`` switches native structured output."""
 
     supports_json_schema = True
+    hosted = True  # the provider's published rate limits apply on its own endpoint (zsip.vlm.ratelimit)
     #: the SDK's module, loaded with :func:`~zsip.extras.require` (a missing one names the extra)
     sdk_module: ClassVar[str] = ""
     #: the default variable of the key, and the ones also tried while ``api_key_env`` is that default

@@ -74,6 +74,26 @@ def _effective(vlm: Any, temperature: float | None, max_tokens: int | None) -> t
     return t, n
 
 
+def cassette_line(spec: str, msgs: Sequence[Message], json_schema: JsonSchema | None, temperature: float | None,
+                  max_tokens: int | None, reply: VLMReply) -> dict[str, Any]:
+    """One cassette record (see the module docstring): what :class:`RecordingVLM` and the response cache write."""
+    key, ckey = request_keys(msgs, json_schema, temperature, max_tokens)
+    return {
+        "v": CASSETTE_VERSION,
+        "key": key,
+        "content_key": ckey,
+        "spec": spec,
+        "recorded_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "request": {
+            "messages": _canonical_messages(msgs),
+            "json_schema": json_schema.name if json_schema else None,
+            "temperature": temperature,
+            "max_tokens": max_tokens,
+        },
+        "reply": reply.to_dict(),
+    }
+
+
 class RecordingVLM:
     """Wraps any VLM and appends each successful call to a JSONL cassette (flushed per line)."""
 
@@ -113,21 +133,7 @@ class RecordingVLM:
         reply = self.inner.complete(msgs, json_schema=json_schema, temperature=temperature, max_tokens=max_tokens,
                                     question=question)
         t, n = _effective(self.inner, temperature, max_tokens)
-        key, ckey = request_keys(msgs, json_schema, t, n)
-        line = {
-            "v": CASSETTE_VERSION,
-            "key": key,
-            "content_key": ckey,
-            "spec": self.inner.spec,
-            "recorded_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            "request": {
-                "messages": _canonical_messages(msgs),
-                "json_schema": json_schema.name if json_schema else None,
-                "temperature": t,
-                "max_tokens": n,
-            },
-            "reply": reply.to_dict(),
-        }
+        line = cassette_line(self.inner.spec, msgs, json_schema, t, n, reply)
         with self._lock, self.path.open("a", encoding="utf-8") as f:
             f.write(json.dumps(line, ensure_ascii=False) + "\n")
             f.flush()

@@ -175,6 +175,7 @@ class UsageTotals:
     latency_s: float = 0.0
     cost_usd: float | None = 0.0
     by_model: dict[str, dict[str, Any]] = field(default_factory=dict)
+    cached_calls: int = 0  # of ``calls``, those the response cache answered (free, no model called)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -219,9 +220,11 @@ class UsageTracker:
             old, self._totals = self._totals, UsageTotals()
         return old
 
-    def add(self, model: str, usage: Usage, latency_s: float) -> float | None:
-        """Record one call; returns its cost in USD (``None`` if the model has no price)."""
-        cost = 0.0 if self.free else self.prices.cost(model, usage)
+    def add(self, model: str, usage: Usage, latency_s: float, *, cached: bool = False) -> float | None:
+        """Record one call; returns its cost in USD (``None`` if the model has no price).
+
+        ``cached``: the response cache answered it (its recorded tokens count, its cost is 0)."""
+        cost = 0.0 if (self.free or cached) else self.prices.cost(model, usage)
         if cost is None and model not in self._unpriced_warned:
             self._unpriced_warned.add(model)
             log.warning("no price for VLM model %r: its cost is reported as unknown; add it to the PriceTable", model)
@@ -233,6 +236,7 @@ class UsageTracker:
             t.image_tokens += usage.image_tokens
             t.estimated_calls += int(usage.estimated)
             t.latency_s += latency_s
+            t.cached_calls += int(cached)
             t.cost_usd = None if (cost is None or t.cost_usd is None) else t.cost_usd + cost
             m = t.by_model.setdefault(model, {"calls": 0, "input_tokens": 0, "output_tokens": 0, "cost_usd": 0.0})
             m["calls"] += 1
@@ -247,5 +251,5 @@ class UsageTracker:
             t = self._totals
             return UsageTotals(
                 t.calls, t.input_tokens, t.output_tokens, t.image_tokens, t.estimated_calls,
-                t.latency_s, t.cost_usd, {k: dict(v) for k, v in t.by_model.items()},
+                t.latency_s, t.cost_usd, {k: dict(v) for k, v in t.by_model.items()}, t.cached_calls,
             )
