@@ -59,10 +59,11 @@ def main() -> None:
               f"({args.workers} worker processes)")
     print(text + footer)
     t = totals(records)
-    gl = [r for r in records if r.offered and r.primitive in ("grasp", "lift")]
-    if gl:
-        print(f"grasp + lift: {sum(r.success for r in gl)}/{len(gl)} succeeded "
-              f"({100 * sum(r.success for r in gl) / len(gl):.1f} %)")
+    for only, which in ((True, "the task's objects"), (False, "all objects, desk clutter too")):
+        gl = [r for r in records if r.offered and r.primitive in ("grasp", "lift") and (r.task_object or not only)]
+        if gl:
+            print(f"grasp + lift on {which}: {sum(r.success for r in gl)}/{len(gl)} succeeded "
+                  f"({100 * sum(r.success for r in gl) / len(gl):.1f} %)")
     if "push" in t:
         print(f"push: {t['push']['executed']}/{t['push']['offered']} executed")
     offered = [r for r in records if r.offered]

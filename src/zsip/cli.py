@@ -34,12 +34,15 @@ def render_cmd(
     task: str = typer.Argument(..., help="task id, e.g. task1 (see `zsip tasks`)"),
     out: Path = typer.Option(..., "--out", help="folder to write the images and scene.json into"),
     seed: int = typer.Option(0, "--seed", help="scene variation (a non-negative integer)"),
+    clutter: int | None = typer.Option(None, "--clutter", min=0, help="the most desk distractors in a scene "
+                                       "(pencil, stapler, mug, ...; default 5: two to five; 0: the task's objects alone)"),
 ) -> None:
-    """Render a task's initial scene: cam1 RGB, depth, segmentation, cam2 RGB and scene.json."""
+    """Render a task's initial scene: cam1 RGB, depth, segmentation, cam2 RGB, objects.png (every object alone,
+    zoomed: a contact sheet to check that each looks like what it is) and scene.json."""
     from zsip.tasks import build_scene
     from zsip.tasks.snapshot import write_snapshot
 
-    scene = build_scene(task, seed)
+    scene = build_scene(task, seed, clutter=clutter)
     written = write_snapshot(scene, out)
     _echo_written(f"{task} seed {seed}: wrote {len(written)} files to {out}", written)
 
@@ -115,6 +118,14 @@ def run_cmd(
     max_steps: int = typer.Option(5, "--max-steps", help="iterations before giving up"),
     judge: str | None = typer.Option(None, "--judge", help="a model judge beside the rule grader (any VLM string, "
                                      "sent text only); its verdict decides, both are recorded"),
+    clutter: int | None = typer.Option(None, "--clutter", min=0, help="the most desk distractors in a scene "
+                                       "(pencil, stapler, mug, ...; default 5: two to five; 0: the task's objects alone)"),
+    oracle_latency: float = typer.Option(0.0, "--oracle-latency", min=0.0, help="seconds the oracle waits "
+                                         "before each reply, using no CPU (a slow model)"),
+    oracle_jitter: float = typer.Option(0.0, "--oracle-jitter", min=0.0, help="... drawn uniformly within "
+                                        "this many seconds of --oracle-latency"),
+    cache: Path | None = typer.Option(None, "--cache", help="answer requests asked before from this response "
+                                      "cache (a folder or a .jsonl file) and add new ones to it (default: none)"),
 ) -> None:
     """Run one episode and write DIR/episode.json, every image, prompt and reply, and DIR/report.html."""
     from zsip.baselines.methods import get_method
@@ -122,7 +133,8 @@ def run_cmd(
     get_method(method)
     if max_steps < 1:
         raise ZsipError(f"--max-steps must be at least 1, got {max_steps}")
-    episode, folder = _run_episode(task, seed, out, method, vlm, oracle_noise, max_steps, judge)
+    episode, folder = _run_episode(task, seed, out, method, vlm, oracle_noise, max_steps, judge, clutter,
+                                   oracle_latency=oracle_latency, oracle_jitter=oracle_jitter, cache=cache)
     m = episode.metrics
     typer.echo(f"{task} seed {seed} [{method}, vlm {episode.vlm}]: {episode.status}, success={episode.success}, "
                f"answer={episode.answer!r} (expected {episode.expected!r})")
@@ -133,11 +145,11 @@ def run_cmd(
     typer.echo(f"  wrote {folder / 'episode.json'} and {folder / 'report.html'}")
 
 
-def _run_episode(task, seed, out, method, vlm, oracle_noise, max_steps, judge=None):
+def _run_episode(task, seed, out, method, vlm, oracle_noise, max_steps, judge=None, clutter=None, **more):
     from zsip.eval.episode import EpisodeConfig, run_episode
 
     episode = run_episode(task, seed, out, EpisodeConfig(method=method, vlm=vlm, oracle_noise=oracle_noise,
-                                                         max_steps=max_steps, judge=judge))
+                                                         max_steps=max_steps, judge=judge, clutter=clutter, **more))
     return episode, Path(out)
 
 
@@ -185,6 +197,21 @@ def bench_cmd(
     oracle_noise: float = typer.Option(0.0, "--oracle-noise"),
     judge: str | None = typer.Option(None, "--judge", help="a model judge beside the rule grader (any VLM string)"),
     no_episodes: bool = typer.Option(False, "--no-episodes", help="do not keep each episode's folder"),
+    clutter: int | None = typer.Option(None, "--clutter", min=0, help="the most desk distractors in a scene "
+                                       "(pencil, stapler, mug, ...; default 5: two to five; 0: the task's objects alone)"),
+    in_flight: int = typer.Option(0, "--in-flight", min=0, help="episodes at once over the sweep, on threads of "
+                                  "the --workers processes (0: enough to keep the CPUs busy for the model's "
+                                  "measured latency)"),
+    oracle_latency: float = typer.Option(0.0, "--oracle-latency", min=0.0, help="seconds the oracle waits "
+                                         "before each reply, using no CPU (a slow model, for throughput)"),
+    oracle_jitter: float = typer.Option(0.0, "--oracle-jitter", min=0.0, help="... drawn uniformly within "
+                                        "this many seconds of --oracle-latency"),
+    no_cache: bool = typer.Option(False, "--no-cache", help="ask the model every time (default: the response "
+                                  "cache in OUT/vlm-cache/ answers a request asked before)"),
+    rpm: float | None = typer.Option(None, "--rpm", min=0.0, help="requests/min for each provider and key, "
+                                     "shared by all workers and sweeps on this machine (default: the provider's "
+                                     "published limit; --rpm or --tpm replaces both, the other then unlimited)"),
+    tpm: float | None = typer.Option(None, "--tpm", min=0.0, help="tokens/min, likewise (0: no limit)"),
 ) -> None:
     """Sweep tasks x methods x VLMs x trials; results appended as episodes end, a rerun resumes."""
     import os
@@ -192,6 +219,7 @@ def bench_cmd(
     from tqdm import tqdm
 
     from zsip.eval.bench import BenchConfig, run_bench
+    from zsip.eval.inflight import SweepMonitor
     from zsip.eval.summary import write_summary
     from zsip.tasks import registry
 
@@ -199,21 +227,21 @@ def bench_cmd(
     cfg = BenchConfig(task_list, [m.strip() for m in methods.split(",") if m.strip()],
                       [v.strip() for v in vlm.split(",") if v.strip()], trials=trials,
                       workers=workers or max(1, os.cpu_count() or 1), executor=executor, max_steps=max_steps,
-                      oracle_noise=oracle_noise, judge=judge, save_episodes=not no_episodes, ray_address=ray_address)
+                      oracle_noise=oracle_noise, judge=judge, save_episodes=not no_episodes, ray_address=ray_address,
+                      clutter=clutter, in_flight=in_flight, cache=not no_cache, oracle_latency=oracle_latency,
+                      oracle_jitter=oracle_jitter, rpm=rpm, tpm=tpm)
     bar = None
-    won = {"ok": 0, "n": 0}
+    monitor = SweepMonitor()  # in flight, calls/min, tokens/min, rate-limit waits, cache hits, SR, cost
 
     def progress(row, done, total):
         nonlocal bar
         if bar is None:
             bar = tqdm(total=total, initial=done - 1, unit="episode", dynamic_ncols=True)
-        won["n"] += 1
-        won["ok"] += bool(row.get("success"))
         bar.update(1)
-        bar.set_postfix_str(f"SR {won['ok'] / won['n']:.2f} | {row['task']} {row['method']} "
+        bar.set_postfix_str(f"{monitor.postfix()} | {row['task']} {row['method']} "
                             f"{'ok' if row.get('success') else row.get('status')}")
 
-    rows = run_bench(cfg, out, progress)
+    rows = run_bench(cfg, out, progress, monitor)
     if bar is not None:
         bar.close()
     written = write_summary(rows, out)

@@ -101,6 +101,10 @@ TASK2 = _entries("task2", {}, [
 ])
 
 TASK3 = _entries("task3", {}, [
+    # a real reader's answer (the files: trial): the answer first, then what it saw
+    ("A USB flash drive (USB stick): a dark-blue stick with a grey metal USB connector at its far end. It was hidden "
+     "under the red Lego block and is visible now that the block has been moved to the left.", C, "explained"),
+    ("A USB stick: or maybe a marker, I cannot tell.", A, "explained"),
     ("pen drive", C, "paraphrase"),
     ("a USB stick", C, "paraphrase"),
     ("A USB flash drive.", C, "paraphrase"),
@@ -132,6 +136,8 @@ TASK3 = _entries("task3", {}, [
 ])
 
 TASK4 = _entries("task4", {"text": "ROBOT"}, [
+    ("The word \"ROBOT\" is written on the white paper under where the blue block was (printed in black capital "
+     "letters, running vertically/rotated on the sheet).", C, "explained"),
     ("ROBOT", C, "paraphrase"),
     ("robot", C, "paraphrase"),
     ("The word is ROBOT.", C, "paraphrase"),
@@ -204,6 +210,9 @@ TASK6_MARKER = _entries("task6", {"text": "MARKER"}, [
 ])
 
 TASK7_FRENCH = _entries("task7", {"language": "French", "text": "Ne pas jeter"}, [
+    ("French. The fixed camera's image of the eraser's underside shows the text \"Ne pas jeter\" (French for \"Do "
+     "not throw away\"), printed in black on a light/white face.", C, "explained"),
+    ("French. Though it could also be Spanish.", A, "explained"),
     ("French", C, "paraphrase"),
     ("The text is in French.", C, "paraphrase"),
     ("It is written in French", C, "paraphrase"),

@@ -24,7 +24,7 @@ def test_the_labelled_set_covers_every_answer_task_and_every_kind_of_answer():
     assert len(ANSWERS) >= 150
     assert {e.task for e in ANSWERS} == set(ANSWER_TASKS)
     assert {e.label for e in ANSWERS} == set(VERDICTS)
-    assert {"paraphrase", "negation", "hedge", "list", "near-miss", "echo", "other", "vague", "no-answer"} == {
+    assert {"paraphrase", "negation", "hedge", "list", "near-miss", "echo", "other", "vague", "no-answer", "explained"} == {
         e.category for e in ANSWERS}
     per_task = Counter(e.task for e in ANSWERS)
     assert min(per_task.values()) >= 15, per_task

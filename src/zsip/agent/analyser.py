@@ -24,7 +24,7 @@ STOP_ONLY = """### Output format
 No action is possible in this trial: answer the question from the image alone, as well as you can (say so if it \
 cannot be seen), and provide:
 ```
-- Answer: [Your Answer]
+- Answer: [Your Answer: first the answer itself in a few words (the object's name, or the words read), then any description]
 - Output: stop
 ```
 """

@@ -71,6 +71,7 @@ class BenchConfig:
     oracle_jitter: float = 0.0
     rpm: float | None = None  # requests/min for every model provider of the sweep (None: the published defaults)
     tpm: float | None = None  # tokens/min, likewise
+    clutter: int | None = None  # the most desk distractors a scene gets (zsip.tasks.clutter); None: the default, 0: none
 
 
 def validate(cfg: BenchConfig) -> None:
@@ -86,6 +87,8 @@ def validate(cfg: BenchConfig) -> None:
         parse_spec(v)
     if cfg.trials < 1:
         raise ZsipError(f"--trials must be at least 1, got {cfg.trials}")
+    if cfg.clutter is not None and cfg.clutter < 0:
+        raise ZsipError(f"--clutter must be 0 (no distractors) or more, got {cfg.clutter}")
     if cfg.workers < 1:
         raise ZsipError(f"--workers must be at least 1, got {cfg.workers}")
     if cfg.executor not in EXECUTORS:
@@ -148,7 +151,7 @@ def run_job(job: Job, out: str, max_steps: int, oracle_noise: float, save: bool,
                 method=job.method, vlm=vlm, oracle_noise=oracle_noise if oracle else 0.0,
                 max_steps=max_steps, animation_period_s=0.0, judge=judge,
                 oracle_latency=rt.oracle_latency if oracle else 0.0, oracle_jitter=rt.oracle_jitter if oracle else 0.0,
-                cache=rt.cache))
+                cache=rt.cache, clutter=rt.clutter))
             row.update(success=ep.success, status=ep.status, answer=ep.answer, expected=ep.expected,
                        verdict=ep.verdict, grader=ep.grader, verdicts=ep.verdicts,
                        metrics=ep.metrics, episode=str(folder.relative_to(out)) if folder else None)

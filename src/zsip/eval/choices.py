@@ -63,6 +63,9 @@ PLACE_TOLERANCE_M = 0.02
 HOLD_TOLERANCE_M = 0.02
 #: a camera move succeeded when its optical axis passes this close to the chosen point
 AXIS_TOLERANCE_M = 0.02
+#: a place cell is free for the hand when nothing taller than this stands within HAND_CLEAR_M of it
+HAND_CLEAR_HEIGHT_M = 0.04
+HAND_CLEAR_M = 0.11
 #: an object counts as moved when it moved this far (m)
 MOVED_M = 0.002
 #: failures that mean "the geometry of the choice was wrong": the fingers landed on the target or a neighbour
@@ -107,6 +110,7 @@ class ChoiceRecord:
     object: str | None  # the target (None for the observe cube)
     option: str  # "P3", "P2 -> [1.5; 3.5]", "[1.7; 3.3] z0 o2"
     offered: bool = True
+    task_object: bool = True  # one of the task's own objects (False: desk clutter, ``scene.info["distractors"]``)
     executed: bool = False  # the primitive reported success (MotionResult.ok)
     success: bool = False  # and it did what the primitive is for (see the module docstring)
     failure: str | None = None  # Failure value, "not_offered", or "no_effect" (executed but did not succeed)
@@ -209,7 +213,13 @@ class ChoiceBench:
         return q, label
 
     def record(self, kind: str, target: str | None, option: str) -> ChoiceRecord:
-        return ChoiceRecord(self.task, self.seed, kind, target, option)
+        clutter = set(self.scene.info.get("distractors", ()))
+        return ChoiceRecord(self.task, self.seed, kind, target, option, task_object=target not in clutter)
+
+    def not_offered(self, kind: str, target: str | None, why: str) -> ChoiceRecord:
+        rec = self.record(kind, target, "-")
+        rec.offered, rec.failure, rec.reason = False, "not_offered", why
+        return rec
 
     def run(self, rec: ChoiceRecord, action) -> ChoiceRecord:
         """Execute ``action`` from the initial state and fill ``rec`` with what happened."""
@@ -332,18 +342,16 @@ class ChoiceBench:
         self.world.close()
 
 
-def _not_offered(task, seed, kind, target, why: str) -> ChoiceRecord:
-    return ChoiceRecord(task, seed, kind, target, "-", offered=False, failure="not_offered", reason=why)
-
-
 def free_place_cells(question, frame, mask, n: int) -> list[tuple[float, float]]:
     """``n`` cell centres of the place grid where the target fits on free table, spread out (farthest points).
 
     Free is what a real camera tells: no obstacle (depth above the table, the
     target left out; :func:`zsip.perception.obstacles.obstacle_mask`) within the
-    target's half-diagonal plus 1 cm of the cell centre, and in view.
+    target's half-diagonal plus 1 cm of the cell centre, nothing taller than
+    :data:`HAND_CLEAR_HEIGHT_M` within :data:`HAND_CLEAR_M` of it (the hand,
+    20 cm across, comes down there), and in view.
     """
-    from zsip.perception.obstacles import free_at, free_radius_px, obstacle_mask
+    from zsip.perception.obstacles import base_points, free_at, free_radius_px, obstacle_mask
 
     if n <= 0:
         return []
@@ -358,6 +366,14 @@ def free_place_cells(question, frame, mask, n: int) -> list[tuple[float, float]]
     h, w = mask.shape
     inside = (px[:, 0] >= 0) & (px[:, 0] < w) & (px[:, 1] >= 0) & (px[:, 1] < h)
     ok = free_at(obstacles | mask, px, radius) & inside
+    pts = base_points(frame)
+    tall = obstacles & (np.nan_to_num(pts[..., 2]) > HAND_CLEAR_HEIGHT_M)
+    if tall.any():
+        txy = pts[tall][:, :2]
+        for k, (gx, gy) in enumerate(centres):
+            if ok[k]:
+                c = grid.to_base(gx, gy)[:2]
+                ok[k] = float(np.min(np.linalg.norm(txy - c, axis=1))) >= HAND_CLEAR_M
     free = [c for c, good in zip(centres, ok) if good]
     if not free:
         return []
@@ -382,7 +398,7 @@ def sweep_unit(task: str, seed: int, primitive: str, config: SweepConfig | None 
             try:
                 q, _ = bench.question("observe", None)
             except (ZsipError, ValueError) as exc:
-                return [_not_offered(task, seed, primitive, None, str(exc))]
+                return [bench.not_offered(primitive, None, str(exc))]
             n = q.cube.grid.spec.cells
             values = np.linspace(0.0, n, q.cube.divisions + 1)[:: config.observe_stride]
             if config.observe_stride > 1 and values[-1] != n:
@@ -393,32 +409,32 @@ def sweep_unit(task: str, seed: int, primitive: str, config: SweepConfig | None 
                         for orient in config.observe_orients:
                             pose = q.pose(float(gx), float(gy), layer, orient)
                             look = tuple(float(v) for v in q.cube.grid.to_base(gx, gy, q.cube.LAYERS_M[layer]))
-                            rec = ChoiceRecord(task, seed, primitive, None, f"[{gx:.1f}; {gy:.1f}] z{layer} o{orient}")
+                            rec = bench.record(primitive, None, f"[{gx:.1f}; {gy:.1f}] z{layer} o{orient}")
                             out.append(bench.run(rec, MoveCamera(pose, look_at=look)))
             return out
         for name in bench.world.objects:
             try:
                 q, label = bench.question(primitive, name)
             except (ZsipError, ValueError) as exc:
-                out.append(_not_offered(task, seed, primitive, name, str(exc)))
+                out.append(bench.not_offered(primitive, name, str(exc)))
                 continue
             if primitive == "push":
                 for opt in q.lines:
-                    out.append(bench.run(ChoiceRecord(task, seed, primitive, label, opt.id), opt.meaning))
+                    out.append(bench.run(bench.record(primitive, label, opt.id), opt.meaning))
             elif primitive == "lift":
                 for opt in q.keypoints:
                     action = Lift(opt.meaning.point, opt.meaning.yaw, label)
-                    out.append(bench.run(ChoiceRecord(task, seed, primitive, label, opt.id), action))
+                    out.append(bench.run(bench.record(primitive, label, opt.id), action))
             else:
                 mask = bench.step(primitive, name).target()[0]
                 cells = free_place_cells(q, bench.obs.cam1, mask, config.place_cells)
                 if not cells:
-                    out.append(_not_offered(task, seed, primitive, name, "no free place cell on the grid"))
+                    out.append(bench.not_offered(primitive, name, "no free place cell on the grid"))
                     continue
                 for opt in q.keypoints:
                     for gx, gy in cells:
                         action = PickPlace(opt.meaning.point, opt.meaning.yaw, q.place_point(gx, gy), label)
-                        rec = ChoiceRecord(task, seed, primitive, label, f"{opt.id} -> [{gx:.1f}; {gy:.1f}]")
+                        rec = bench.record(primitive, label, f"{opt.id} -> [{gx:.1f}; {gy:.1f}]")
                         out.append(bench.run(rec, action))
         return out
     finally:
@@ -491,10 +507,13 @@ def summarise(records: Iterable[ChoiceRecord]) -> list[dict[str, Any]]:
     return rows
 
 
-def totals(records: Iterable[ChoiceRecord]) -> dict[str, Any]:
-    """The issue's figures over the whole sweep, by primitive: success share, geometry failures, untyped ones."""
+def totals(records: Iterable[ChoiceRecord], task_objects_only: bool = False) -> dict[str, Any]:
+    """The issue's figures over the whole sweep, by primitive: success share, geometry failures, untyped ones.
+
+    ``task_objects_only``: over the options on the task's own objects (no desk clutter).
+    """
     out: dict[str, Any] = {}
-    records = list(records)
+    records = [r for r in records if r.task_object or not task_objects_only]
     for p in PRIMITIVES:
         offered = [r for r in records if r.primitive == p and r.offered]
         if not offered:
@@ -522,11 +541,12 @@ def table(records: Iterable[ChoiceRecord]) -> str:
         lines.append(f"| {r['task']} | {r['primitive']} | {r['offered']} | {r['executed']} | {r['succeeded']} | "
                      f"{fails} | {r['moved_target']} | {r['mean_disturbance_m']:.3f} / {r['max_disturbance_m']:.3f} | "
                      f"{r['goal_revealed']} |")
-    lines += ["", "| primitive | offered | executed | succeeded | success | geometry failures | untyped |",
-              "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
-    for p, t in totals(records).items():
-        lines.append(f"| {p} | {t['offered']} | {t['executed']} | {t['succeeded']} | {100 * t['success_rate']:.1f} % | "
-                     f"{100 * t['geometry_rate']:.1f} % | {t['untyped']} |")
+    lines += ["", "| primitive | objects | offered | executed | succeeded | success | geometry failures | untyped |",
+              "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for only, which in ((True, "the task's"), (False, "all (clutter too)")):
+        for p, t in totals(records, only).items():
+            lines.append(f"| {p} | {which} | {t['offered']} | {t['executed']} | {t['succeeded']} | "
+                         f"{100 * t['success_rate']:.1f} % | {100 * t['geometry_rate']:.1f} % | {t['untyped']} |")
     skipped = sorted({(r["task"], r["primitive"], x) for r in rows for x in r["not_offered"]})
     if skipped:
         lines += ["", "Not offered (the handler's reason):", ""]

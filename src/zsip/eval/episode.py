@@ -43,6 +43,7 @@ class EpisodeConfig:
     oracle_latency: float = 0.0  # seconds the oracle waits before each reply (a slow model; it uses no CPU)
     oracle_jitter: float = 0.0  # ... drawn uniformly within this many seconds of oracle_latency
     cache: str | Path | None = None  # the response cache (a folder or a .jsonl file, zsip.vlm.cache); None: off
+    clutter: int | None = None  # the most desk distractors in the scene (zsip.tasks.clutter); None: the default, 0: none
 
 
 class Animation:
@@ -84,7 +85,7 @@ def run_episode(task: str, seed: int, out: Path | None, config: EpisodeConfig | 
     method = get_method(cfg.method)
     judge_vlm = make_judge(cfg.judge) if cfg.judge else None  # a bad VLM string fails before the episode runs
     t0 = time.perf_counter()
-    scene = build_scene(task, seed)
+    scene = build_scene(task, seed, clutter=cfg.clutter)
     writer = EpisodeWriter(out) if out is not None else None
     anim = Animation(cfg.animation_period_s if writer else 0.0)
     robot = MujocoRobot(scene.world, on_step=anim if anim.period > 0 else None)

@@ -84,6 +84,7 @@ class Runtime:
     rate_limits: dict[str, Any] | None = None  # {"*": RateLimit, "openai": ...}; None: clients' and published ones
     oracle_latency: float = 0.0
     oracle_jitter: float = 0.0
+    clutter: int | None = None  # the sweep's scenes: the most desk distractors (None: the default level)
     malloc_arenas: int = 2  # glibc malloc arenas per process: threads otherwise keep up to 8 per core of freed memory
 
 
@@ -104,7 +105,7 @@ def runtime_for(cfg: BenchConfig, out: str | Path) -> Runtime:
 
         store = RayStore()  # the cluster's nodes share no file system: one actor keeps the windows
     return Runtime(cache=str(Path(out) / "vlm-cache") if cfg.cache else None, rate_store=store, rate_limits=limits,
-                   oracle_latency=cfg.oracle_latency, oracle_jitter=cfg.oracle_jitter)
+                   oracle_latency=cfg.oracle_latency, oracle_jitter=cfg.oracle_jitter, clutter=cfg.clutter)
 
 
 def worker_setup(runtime: Runtime) -> None:

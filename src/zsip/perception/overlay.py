@@ -21,7 +21,10 @@ rings, arrow heads, strokes), then all its labels at once by one placement
   repair pass then re-places each label that needed a long leader, all others
   fixed. A label crowded out of every near place goes farther (up to 40 cap
   heights) with a leader.
-* **A label moved away from its mark keeps a thin leader line to it.**
+* **A label moved away from its mark keeps a thin leader line to it**, and a
+  label beside its mark without a leader must be nearer its own mark than any
+  other (by a third of a cap height): a reader attaches a label to the
+  nearest mark (grid vertex labels, always ticked to their vertex, excepted).
 * **Plates**: dark text on a light plate with a coloured border, or light text
   on a dark plate, in DejaVu Sans Bold (shipped with matplotlib), with a cap
   height of :func:`cap_px` (15 px on a 480-row image, never under 14 px):
@@ -484,8 +487,11 @@ class _Placement:
         dx = np.maximum(np.maximum(x0 - mark[:, 0], mark[:, 0] - x1), 0.0)
         dy = np.maximum(np.maximum(y0 - mark[:, 1], mark[:, 1] - y1), 0.0)
         dist = np.hypot(dx, dy)
+        near = dist <= mark_r + self.gap + 0.45 * self.cap  # beside its mark: drawn without a (long) leader
+        tick = per([r.tick for r in reqs], bool)
+        self._unambiguous(reqs, own, boxes, valid, near & ~has_region & ~tick)
         cost = dist + weight * 0.75 * self.cap * (1.0 - cos)
-        cost += np.where(dist > mark_r + self.gap + 0.45 * self.cap, leader_cost, 0.0)  # optional: never a leader
+        cost += np.where(~near, leader_cost, 0.0)  # optional: never a leader
         # inside its tile: the nearer the tile's top-left corner the better
         cost = np.where(has_region, 0.2 * np.hypot(x0 - region[:, 0], y0 - region[:, 1]), cost)
         if self.cover_ii is not None:
@@ -494,6 +500,24 @@ class _Placement:
             cost += 1.0 * self.cap * _box_sum(self.strokes_ii, ib) / area
         cuts = np.cumsum(counts)[:-1]
         return np.split(valid, cuts), np.split(cost, cuts)
+
+    def _unambiguous(self, reqs, owner: np.ndarray, boxes: np.ndarray, valid: np.ndarray, check: np.ndarray) -> None:
+        """Rule out (in ``valid``, in place) each ``check`` candidate — one that would sit beside its mark with no
+        leader — that lies as near another mark as its own: a reader attaches a label to the nearest mark."""
+        idx = np.nonzero(valid & check)[0]
+        if not len(idx) or len(self.marks) < 2:
+            return
+        own = np.zeros((len(reqs), len(self.marks)), bool)
+        for i, r in enumerate(reqs):
+            own[i, _own_marks(r, self.marks)] = True
+        b, m = boxes[idx][:, None, :], self.marks[None, :, :]
+        d = np.hypot(np.maximum(np.maximum(m[..., 0] - b[..., 2], b[..., 0] - m[..., 2]), 0.0),
+                     np.maximum(np.maximum(m[..., 1] - b[..., 3], b[..., 1] - m[..., 3]), 0.0))
+        mine = own[owner[idx]]
+        d_own = np.where(mine, d, np.inf).min(axis=1)
+        d_other = np.where(mine, np.inf, d).min(axis=1)
+        ambiguous = np.isfinite(d_own) & (d_other < d_own + 0.35 * self.cap)
+        valid[idx[ambiguous]] = False
 
     def leader_ends(self, req: LabelRequest, boxes: np.ndarray):
         """(a leader is drawn, it is long enough to cross things, its start on the mark's rim, its end on the box)
@@ -665,7 +689,7 @@ class Canvas:
         self.strokes = np.zeros((self.h, self.w), np.uint8)
         self.mark_boxes: list[tuple[float, float, float, float]] = []
         self.requests: list[LabelRequest] = []
-        self.leader_px = max(1, round(self.unit))
+        self.leader_px = max(1, round(1.5 * self.unit))
         self.mask = None if mask is None else np.asarray(mask, bool)
         self.edge = None
         if self.mask is not None and self.mask.any():

@@ -32,7 +32,12 @@ in what they ask, never in how a pixel becomes a robot target:
   - the TCP goes 1.2 cm below the object's top there (the 1.7 cm finger pads
     then grip its side just under the top edge), and no lower than 9.5 mm
     above the table (the fingertips 0.5 mm above it: a 1 cm brick or a 2.5 cm
-    eraser is gripped from its foot);
+    eraser is gripped from its foot); where the pads would meet its sides at
+    a point only (a rim, a step's corner), the TCP is tried lower (the
+    object's median and low heights there), and each pad must meet a side
+    along 8 mm of its width; between the open fingers and those sides nothing
+    (a sloping part of the target, a thin neighbour) may stand above the
+    fingertips, or the closing fingers would catch on it;
   - when no axis works at the keypoint, the nearest point of the object where
     one does is taken (5 mm steps); when there is none, the plan says why
     (:attr:`GraspPlan.reason`) and :func:`keypoint_grasps` leaves the keypoint
@@ -247,7 +252,11 @@ class _Cloud:
         depth = np.asarray(frame.depth, float)[::stride, ::stride]
         ok = np.isfinite(pts).all(axis=-1) & (depth > NEAR_CAMERA_M)
         near = ok & (np.hypot(pts[..., 0] - centre_xy[0], pts[..., 1] - centre_xy[1]) < radius)
+        h, w = m.shape
+        ys, xs = np.mgrid[0:h, 0:w]
+        border = (xs < 2) | (ys < 2) | (xs >= w - 2) | (ys >= h - 2)  # an object cut by the image's edge
         self.target = pts[near & m]
+        self.target_at_border = border[near & m]
         self.other = pts[near & ~m]
         self.other = self.other[self.other[:, 2] > TABLE_LEVEL_M]  # the table may be touched: only what stands on it
 
@@ -314,7 +323,8 @@ def _try(cloud: _Cloud, mask, normals, frame: Frame, c_xy, yaw: float):
         return None, "the point is off the object"
     heights = cloud.target[band, 2]
     axis = np.array([np.cos(yaw), np.sin(yaw)])
-    why = ""
+    why = (f"too flat to grip: {1000 * float(heights.max()):.1f} mm high, the pads need "
+           f"{1000 * (MIN_GRASP_TCP_M - FINGERTIP_BELOW_TCP_M + 0.003):.1f} mm")
     for pct in (90, 50, 10):
         top = float(np.percentile(heights, pct))
         z = max(top - GRASP_BELOW_TOP_M, MIN_GRASP_TCP_M)
@@ -322,6 +332,8 @@ def _try(cloud: _Cloud, mask, normals, frame: Frame, c_xy, yaw: float):
         wall = band & (cloud.target[:, 2] >= tip + 0.003)  # what stands as high as the pads (solid below its top)
         if wall.sum() < 3:
             continue
+        if cloud.target_at_border[wall].any():
+            return None, "it runs out of the image there (how wide it is cannot be seen)"
         lo, hi = float(t[wall, 0].min()), float(t[wall, 0].max())
         width = hi - lo
         if width > MAX_OPENING_M - 2 * WIDTH_MARGIN_M:
@@ -332,9 +344,27 @@ def _try(cloud: _Cloud, mask, normals, frame: Frame, c_xy, yaw: float):
         if min(_contact_m(t[wall], -1.0, lo), _contact_m(t[wall], 1.0, hi)) < need:
             why = "the fingers would touch it at a point only (an edge or a rim: it would turn out of them)"
             continue
+        # the closing fingers sweep from the open width in to the walls: nothing there may stand above the tips
+        # (a sloping or stepped part of the target, a thin neighbour beside it)
+        mid = (lo + hi) / 2
+        inner = MAX_OPENING_M / 2 - FOOTPRINT_MARGIN_M
+        in_way = ""
+        for pts, q, what in ((cloud.target, t, "a lower part of the target"), (cloud.other, None, "a neighbour")):
+            if not len(pts):
+                continue
+            q = _rot(pts, c_xy, yaw) if q is None else q
+            off = np.abs(q[:, 0] - mid)
+            sweep = ((np.abs(q[:, 1]) <= FINGER_HALF_WIDTH_M + FOOTPRINT_MARGIN_M) & (off > width / 2 + 0.001)
+                     & (off < inner) & (pts[:, 2] > max(tip, TABLE_LEVEL_M) + 0.001))
+            if sweep.any():
+                in_way = f"{what} is in the way of the closing fingers ({1000 * float(pts[sweep, 2].max()):.0f} mm high)"
+                break
+        if in_way:
+            why = in_way
+            continue
         break
     else:
-        return None, why or "the point is off the object"
+        return None, why
     centre = np.asarray(c_xy[:2], float) + axis * (lo + hi) / 2
     limit = max(tip - 0.002, TABLE_LEVEL_M)
     inner, outer = MAX_OPENING_M / 2 - FOOTPRINT_MARGIN_M, MAX_OPENING_M / 2 + FINGER_DEPTH_M + FOOTPRINT_MARGIN_M

@@ -440,12 +440,23 @@ class MujocoRobot:
         if why:
             return Failure.OUT_OF_BOUNDS, why, R, grasp[2]
         self._gripper(close=False)
-        for target, speed in ((grasp + [0, 0, APPROACH], None), (grasp, MOVE_SPEED)):
-            failure, reason = self._goto_pose(target, R) if speed is None else self._line(target, R, speed)
-            if failure is not None:
-                if speed is not None:  # come back up, clear of what stopped the fingers
-                    self._line(grasp + [0, 0, APPROACH], R, MOVE_SPEED)
+        first = None
+        # the two fingers are alike: where the wrist cannot come down one way round, it tries the other (yaw + pi)
+        for psi in (closest_equivalent_yaw(yaw), closest_equivalent_yaw(yaw) + np.pi):
+            R = top_down(psi)
+            failure, reason = self._goto_pose(grasp + [0, 0, APPROACH], R)
+            if failure is None:
+                failure, reason = self._line(grasp, R, MOVE_SPEED)
+                if failure is not None and failure is not Failure.UNREACHABLE:  # it came down and was stopped
+                    self._line(grasp + [0, 0, APPROACH], R, MOVE_SPEED)  # back up, clear of what stopped it
+                    return failure, reason, R, grasp[2]
+            if failure is None:
+                break
+            if failure is not Failure.UNREACHABLE:
                 return failure, reason, R, grasp[2]
+            first = first or (failure, reason)
+        else:
+            return first[0], first[1], R, grasp[2]
         opening = self._gripper(close=True)
         body = self._held_body()
         if body is None or opening < 0.002:

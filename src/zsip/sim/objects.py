@@ -680,18 +680,22 @@ COIN_METALS = {"gold": ((200, 170, 90), "1"), "silver": ((190, 192, 198), "50"),
 
 
 def coin(name: str = "coin", *, rng: np.random.Generator | None = None) -> ObjectSpec:
-    """A coin, 23 mm across and 2.3 mm thick (metal and value per seed): a raised rim, a ring of dots."""
+    """Two coins stacked, 23 mm across, the upper one a little off-centre (metal and value per seed): a raised
+    rim, a ring of dots, the value. Two, not one: a single coin (2.3 mm) is thinner than the fingertips'
+    lowest pass over the table (3 mm), so no push could move it."""
     metal = _pick(rng, COIN_METALS)
     rgb, value = COIN_METALS[metal]
     r, H = 0.0116, 0.0023
-    parts = [proxy("cylinder", (r, H / 2), (0, 0, H / 2), rgba=_rgb(*rgb))]
+    dx, dy = (0.0015, 0.001) if rng is None else tuple(rng.uniform(-0.002, 0.002, 2))
+    parts = [proxy("cylinder", (r, H / 2), (0, 0, H / 2), rgba=_rgb(*rgb)),
+             proxy("cylinder", (r, H / 2), (dx, dy, 1.5 * H), rgba=_rgb(*rgb))]
     edge = M.lathe([(r - 0.0005, 0.0), (r, 0.0004), (r, H - 0.0004), (r - 0.0005, H)], 32)
     a = np.linspace(0, 2 * np.pi, 32, endpoint=False)
     face = M.disc(np.stack([(r - 0.0005) * np.cos(a), (r - 0.0005) * np.sin(a), np.full(32, H)], 1))
     back = M.disc(np.stack([(r - 0.0005) * np.cos(a), (r - 0.0005) * np.sin(a), np.zeros(32)], 1), up=False)
-    parts += [visual(M.merge(edge, back), _rgb(*rgb), finish="metal"),
-              visual(face, image=textures.coin_face(value, rgb), finish="metal")]
-    return ObjectSpec(name, f"{metal} coin, coin", tuple(parts), 0.0075, H)
+    parts += [visual(M.merge(edge, back, edge.moved(t=(dx, dy, H))), _rgb(*rgb), finish="metal"),
+              visual(M.merge(face, face.moved(t=(dx, dy, H))), image=textures.coin_face(value, rgb), finish="metal")]
+    return ObjectSpec(name, f"{metal} coins, two coins", tuple(parts), 0.015, 2 * H)
 
 
 #: colours a distractor block may take: (word, rgba); a task's own colours are left out (:func:`distractor`)

@@ -117,6 +117,9 @@ TABLE_FINISHES = {
 def table_top(finish: str, size: tuple[int, int] = (1024, 1024)) -> np.ndarray:
     """The table top's picture (rows along the table's y, columns along x): planks of grain, or laminate."""
     light, dark, kind = TABLE_FINISHES[finish]
+    if size[0] > 512:  # drawn at half size and enlarged: the grain is soft, a scene build must stay fast
+        small = table_top(finish, (size[0] // 2, size[1] // 2))
+        return np.ascontiguousarray(cv2.resize(small, (size[1], size[0]), interpolation=cv2.INTER_LINEAR))
     h, w = size
     seed = sum(map(ord, finish))
     if kind == "laminate":
@@ -126,19 +129,18 @@ def table_top(finish: str, size: tuple[int, int] = (1024, 1024)) -> np.ndarray:
         return _u8(img)
     rng = np.random.default_rng(seed)
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
-    img = np.zeros((h, w, 3), np.float32)
     plank = h // 8  # planks run along the table's x: about 16 cm wide
-    for k in range(0, h, plank):
-        rows = slice(k, min(h, k + plank))
-        warp = _noise((h, w), (8, 3), seed + k)[rows] * 40.0
-        freq = rng.uniform(0.06, 0.11)
-        rings = 0.5 + 0.5 * np.sin((yy[rows] + warp + rng.uniform(0, 100)) * freq
-                                   + 0.004 * xx[rows] * rng.uniform(-1, 1))
-        streak = _noise((h, w), (h // 10, 10), seed + 7 * k + 3)[rows]  # soft streaks, nothing a detector takes for an edge
-        t = 0.5 * rings ** 3 + 0.3 * streak
-        tone = rng.uniform(-0.12, 0.12)
-        img[rows] = _mix(light, dark, np.clip(t + tone, 0, 1))
-        img[k : k + 2] *= 0.93  # the joint between planks (faint: a dark line beside the marker hides it from the detector)
+    warp = _noise((h, w), (64, 3), seed) * 40.0 * h / 1024
+    streak = _noise((h, w), (h // 10, 10), seed + 3)  # soft streaks, nothing a detector takes for an edge
+    k = (np.arange(h) // plank)[:, None]  # each row's plank
+    n = int(k.max()) + 1
+    freq, phase, slope, tone = (rng.uniform(0.06, 0.11, n), rng.uniform(0, 100, n), rng.uniform(-1, 1, n),
+                                rng.uniform(-0.12, 0.12, n))
+    px = 1024 / h  # the grain's frequencies are given for a 1024-pixel table
+    rings = 0.5 + 0.5 * np.sin(((yy * px + warp * px + phase[k]) * freq[k] + 0.004 * xx * px * slope[k]))
+    t = 0.5 * rings ** 3 + 0.3 * streak + tone[k]
+    img = _mix(light, dark, np.clip(t, 0, 1))
+    img[(np.arange(h) % plank) < 1] *= 0.93  # the joint between planks (faint: a dark line beside the marker hides it)
     return _u8(img)
 
 

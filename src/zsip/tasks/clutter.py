@@ -13,7 +13,7 @@ of their own, so a scene's own objects are where they are at any clutter.
 Where a distractor may not go (:func:`keep_out`), each as a zone with the
 height of what may still stand in it:
 
-* on or within 2 cm of any of the task's objects, or the ArUco marker;
+* on or within 2 cm of any of the task's objects, or within 3.5 cm of the ArUco marker's paper;
 * where the expert's action moves: a push's fingers and the pushed object's
   sweep (nothing), the hand's 24 cm width above them (nothing taller than 2.5
   cm below the hand); a grasp's fingers (nothing) and hand (as above); a
@@ -147,7 +147,8 @@ def keep_out(placed: list[Placed], steps, margin: float = MARGIN) -> list[Zone]:
     expert's ``steps`` (its annotation, read off the planned scene)."""
     zones = [Zone(grow(footprint(p.spec, p.pos, p.orientation), margin), -1.0, f"the {p.spec.name}")
              for p in placed]
-    zones.append(Zone(rect(MARKER_POS, (MARKER_SIZE / 2 + MARKER_BORDER + 0.015,) * 2), -1.0, "the marker"))
+    # the marker keeps 3.5 cm of bare table round its paper: a contact shadow on its edge hides it from the detector
+    zones.append(Zone(rect(MARKER_POS, (MARKER_SIZE / 2 + MARKER_BORDER + 0.035,) * 2), -1.0, "the marker"))
     by_name = {p.spec.name: p for p in placed}
     for step in steps:
         if isinstance(step, Push):

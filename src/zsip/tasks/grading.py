@@ -206,9 +206,49 @@ def grade(reply: str | None, accepted: Iterable[str], rejected: Iterable[str] = 
     said = (reply or "").strip()
     if not said:
         return Verdict("wrong", "no answer given", answer=reply)
-    if kind == "text":
-        return _grade_text(said, tuple(accepted), tuple(rejected))
-    return _grade_object(said, tuple(accepted), tuple(rejected), tuple(vague), tuple(others), query)
+    judge = (lambda text: _grade_text(text, tuple(accepted), tuple(rejected))) if kind == "text" else \
+        (lambda text: _grade_object(text, tuple(accepted), tuple(rejected), tuple(vague), tuple(others), query))
+    full = judge(said)
+    head, rest = _head(said)
+    if full.correct or not rest:
+        return full
+    first = judge(head)
+    if first.correct and not _unsettles(rest, rejected):
+        return Verdict("correct", f"{first.reason} (in its first sentence; the rest describes it)", answer=said)
+    return full
+
+
+def _head(said: str) -> tuple[str, str]:
+    """The answer's first sentence (to ". ", ": " or a line end, outside brackets and quotes) and the rest.
+
+    Models answer "Spanish. The underside reads ..." or "A USB flash drive (USB
+    stick): a dark-blue stick ...": the first sentence is the answer, the rest
+    describes what was seen.
+    """
+    depth, quote = 0, ""
+    for i, ch in enumerate(said):
+        if quote:
+            quote = "" if ch == quote else quote
+        elif ch in "\"\u201c":
+            quote = "\"" if ch == "\"" else "\u201d"
+        elif ch in "([{":
+            depth += 1
+        elif ch in ")]}":
+            depth = max(0, depth - 1)
+        elif depth == 0 and (ch == "\n" or (ch in ".:;" and said[i + 1:i + 2] in (" ", "\n"))):
+            return said[:i].strip(), said[i + 1:].strip()
+    return said, ""
+
+
+def _unsettles(rest: str, rejected: Iterable[str]) -> bool:
+    """Whether the explanation after a correct first sentence takes it back: a hedge, a doubt, a "no".
+
+    A near-miss word there is no alternative answer: "a grey metal USB
+    connector at its far end" describes the pen drive.
+    """
+    flat = [t for c in _clauses(_expand(rest)) for t in c]
+    hedges, unable = _flags(flat, rest)
+    return bool(hedges or unable or any(t in NEGATORS for t in flat[:3]))
 
 
 def _grade_object(said, accepted, rejected, vague, others, query) -> Verdict:
@@ -227,7 +267,8 @@ def _grade_object(said, accepted, rejected, vague, others, query) -> Verdict:
                 lexicon[key] = kind  # later kinds win: accepted over rejected over vague over other
     mentions = _mentions(clauses, lexicon)
     hedges, unable = _flags(flat, said)
-    alternatives = "or" in flat
+    answer_keys = [k for k, v in lexicon.items() if v == "accepted"]
+    alternatives = any("or" in c and any(_contains(c, k) for k in answer_keys) for c in clauses)
     pos = {k: sorted({written[m.phrase] for m in mentions if m.kind == k and not m.negated
                       and not (m.place and k in ("other", "rejected"))})
            for k in ("accepted", "rejected", "vague", "other")}
@@ -279,7 +320,7 @@ def _grade_text(said, accepted, rejected) -> Verdict:
     clauses = _clauses(text)
     flat = [t for c in clauses for t in c]
     hedges, unable = _flags(flat, said)
-    alternatives = "or" in flat
+    alternatives = any("or" in c and any(t in words for t in c) for c in clauses)  # "EAGLE or EAGEL"
     hit, negated, said_not = False, False, set()
     for tokens in clauses:
         for i, t in enumerate(tokens):

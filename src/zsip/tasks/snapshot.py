@@ -37,9 +37,34 @@ def seg_colour(frame: Frame) -> np.ndarray:
     return palette[frame.seg]
 
 
+def contact_sheet(world, tile=(320, 240), columns: int = 4) -> np.ndarray:
+    """Every object of the scene alone on the table, zoomed in (:meth:`World.render_alone`), one captioned
+    tile each (its name and the phrase it is named by): how a person checks that each object looks like
+    what it is (``objects.png`` of ``zsip render``)."""
+    from PIL import ImageDraw, ImageFont
+
+    tiles = []
+    font = ImageFont.load_default(size=15)
+    for name, spec in world.objects.items():
+        if spec.static and spec.height < 0.002 and not any(p.label for p in spec.parts):
+            continue
+        img = Image.fromarray(world.render_alone(name)).resize(tile, Image.LANCZOS)
+        card = Image.new("RGB", (tile[0], tile[1] + 24), (250, 250, 250))
+        card.paste(img, (0, 0))
+        d = ImageDraw.Draw(card)
+        d.text((6, tile[1] + 4), f"{name}: {spec.description.split(',')[0]}", fill=(20, 20, 20), font=font)
+        tiles.append(np.asarray(card))
+    if not tiles:
+        return np.full((tile[1] + 24, tile[0], 3), 250, np.uint8)
+    blank = np.full_like(tiles[0], 250)
+    rows = [tiles[i:i + columns] + [blank] * (columns - len(tiles[i:i + columns])) for i in range(0, len(tiles), columns)]
+    return np.concatenate([np.concatenate(r, 1) for r in rows], 0)
+
+
 def write_snapshot(scene: Scene, out: Path) -> list[Path]:
     """cam1 RGB, depth (PNG + .npy), segmentation (PNG + .npy of label ids), cam2 RGB, the Enhanced
-    Observation of each mode, and scene.json of the scene as it is now."""
+    Observation of each mode, ``objects.png`` (:func:`contact_sheet`) and scene.json of the scene as it
+    is now."""
     out = prepare_dir(out)
     world = scene.world
     cam1 = world.render("cam1")
@@ -49,6 +74,7 @@ def write_snapshot(scene: Scene, out: Path) -> list[Path]:
         "cam1_depth.png": depth_colour(cam1.depth),
         "cam1_seg.png": seg_colour(cam1),
         "cam2_rgb.png": cam2.rgb,
+        "objects.png": contact_sheet(world),
     }
     written = []
     for name, img in files.items():
@@ -66,6 +92,7 @@ def write_snapshot(scene: Scene, out: Path) -> list[Path]:
         "query": task.query,
         "seed": scene.seed,
         "facts": scene.info,
+        "look": world.look.to_dict(),
         "answer": _accepted(scene),
         "annotation": scene.annotation.to_dict(),
         **describe(world),
