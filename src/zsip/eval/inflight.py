@@ -456,6 +456,7 @@ def _pool(todo: list[Job], args: tuple, runtime: Runtime, workers: int, per_work
         return wid
 
     def handle(ev: tuple) -> Iterator[dict]:
+        log.debug("event %s", ev[:3] + tuple(getattr(x, "seed", "") for x in ev[3:4]))
         kind, wid = ev[0], ev[1]
         if kind == "want":
             if wid in solo:

@@ -36,6 +36,9 @@ def _detector() -> cv2.aruco.ArucoDetector:
     params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
     params.cornerRefinementWinSize = 5
     params.cornerRefinementMinAccuracy = 0.01
+    # OpenCV 5's default (0.125 of the perimeter) drops the black square as "too close" to the outline of the
+    # white paper round it wherever the table is darker than the paper (a wooden desk): 0.05, OpenCV 4's value
+    params.minMarkerDistanceRate = 0.05
     return cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(ARUCO_DICT), params)
 
 

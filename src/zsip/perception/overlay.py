@@ -629,7 +629,21 @@ def place_labels(requests: list[LabelRequest], shape, cap: int, mark_boxes=(), f
         if leader is not None:
             lead_s[i], lead_e[i] = leader[0], leader[1]
 
+    # a label whose best place clashes with no other label's best place, with no long leader, takes it at once
+    # (as the greedy pass would); the greedy pass then places the others round them
+    if n > 1:
+        clash = _overlaps(home, home, P.pad)
+        np.fill_diagonal(clash, False)
+        for i in np.nonzero(~clash.any(axis=1))[0]:
+            if not len(cands[i]):
+                continue
+            need, long, s, e = P.leader_ends(requests[i], home[i:i + 1])
+            if not long[0]:
+                put(i, home[i], (s[0], e[0], False) if need[0] else None)
+                unplaced[i] = False
     for i in order:
+        if placed_mask[i]:
+            continue
         unplaced[i] = False
         box, leader = choose(i)
         if box is None and not requests[i].optional and requests[i].region is None:

@@ -6,7 +6,9 @@ push).
 
 Randomised per seed: the pair's position (±3 cm) and heading (±20°), the
 eraser's offset along its length on the box (±5 mm) and a small relative turn
-(±3°), so the box stays covered.
+(±3°), so the box stays covered; the box's colour, the eraser sleeve's brand
+and colour. As in every task (``tasks.base``):
+the table's finish, the light and 2-5 desk distractors (``tasks.clutter``).
 
 Success: the answer names the box of paper clips. The expert pushes the eraser
 across its long side (its short axis) by 10 cm, which uncovers the box.

@@ -7,7 +7,10 @@ results table; its appendix describes picking the tin, which also works).
 
 Randomised per seed: the tin's position (±3 cm); how far into the shadow the
 screw lies (its middle 2.3-4.5 cm beyond the tin's rim), its sideways offset
-(±1 cm) and its heading (±20° about the shadow's direction, either way round).
+(±1 cm) and its heading (±20° about the shadow's direction, either way round);
+the tin's printed brand and colour. As in every task: the table's finish, the
+light's colour and strength (its direction stays: the shadow is the task) and
+2-5 desk distractors, none of them shading the screw (``tasks.clutter``).
 
 Success: the answer names the screw. The expert pushes the tin 11 cm across
 the shadow's direction, towards the middle of the table, which takes the

@@ -6,7 +6,9 @@ push).
 
 Randomised per seed: the arrangement's position (±3 cm) and heading (±20°), the
 pen drive's place under the deck (±5 mm along, ±3 mm across) and the loose
-bricks' places and headings.
+bricks' places and headings (three beside the nine of the bridge); the
+bridge's brick colours (Lego's own), the pen drive's colour and capacity. As in every task (``tasks.base``):
+the table's finish, the light and 2-5 desk distractors (``tasks.clutter``).
 
 Success: the answer names the pen drive. The expert pushes the bridge across
 its width at deck height (above the pen drive) by 9 cm.

@@ -5,7 +5,9 @@ word; the robot picks the block up and puts it down beside the sheet (category
 grasp).
 
 Randomised per seed: the word (one of ten), the sheet's position (±3 cm) and
-heading (±20°), the block's offset (±3 mm) and turn (±10°) over the word.
+heading (±20°), the block's offset (±3 mm) and turn (±10°) over the word. As
+in every task (``tasks.base``): the table's finish, the light and 2-5 desk
+distractors, no block among them blue (``tasks.clutter``).
 
 Success: the answer is the printed word. The expert grasps the block at its
 centre across two faces and places it 17 cm to the sheet's right.

@@ -7,7 +7,8 @@ query is an instruction, judged on the final state.
 
 Randomised per seed: which of the two is on the robot's left, their positions
 (±2 cm each) and headings (±25°), the box's position (±3 cm) and heading
-(±10°).
+(±10°). As in every task (``tasks.base``):
+the table's finish, the light and 2-5 desk distractors (``tasks.clutter``).
 
 Success: both objects rest inside the box (centre inside the inner walls,
 bottom below the walls' mid-height, so neither is stacked on the other or on a

@@ -5,7 +5,8 @@ underside; the robot grasps it, lifts it in front of cam2 and turns the
 underside towards it (category lift).
 
 Randomised per seed: the word (one of ten), the eraser's position (±3 cm) and
-heading (±20°).
+heading (±20°), its sleeve's brand and colour. As in every task (``tasks.base``):
+the table's finish, the light and 2-5 desk distractors (``tasks.clutter``).
 
 Success: the answer is the word. The expert grasps the eraser at its centre
 across its width and holds it up to cam2.

@@ -5,7 +5,9 @@ mm from each, so the gripper's fingers cannot close around it; the robot first
 pushes the eraser out lengthwise, then lifts it to cam2 (category lift).
 
 Randomised per seed: the language of the printed phrase (German, French,
-Spanish or Italian), the three objects' position (±3 cm) and heading (±20°).
+Spanish or Italian), the three objects' position (±3 cm) and heading (±20°),
+the eraser sleeve's brand and colour. As in every task (``tasks.base``):
+the table's finish, the light and 2-5 desk distractors (``tasks.clutter``).
 
 Success: the answer names the language. The expert pushes the eraser 13 cm
 along its length, clear of both blocks, then lifts it wherever it came to rest.

@@ -7,7 +7,10 @@ into the cup. Moving the camera towards the robot's side of the cup, tilted
 into the cup (category observe).
 
 Randomised per seed: the cup's position (±3 cm), the whole arrangement's
-heading (±20°, the book turning with it).
+heading (±20°, the book turning with it), the book's title (it stays brown and
+the cup white, as in the paper). As in every task (``tasks.base``):
+the table's finish, the light and 2-5 desk distractors (``tasks.clutter``). No
+mug among them: "the cup" must name one thing.
 
 Success: the answer names the strawberry. The expert puts the camera 35 cm
 above the table on the near side, its axis 35 degrees from vertical through
