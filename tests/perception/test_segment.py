@@ -44,7 +44,7 @@ def test_only_the_visible_part_is_returned():
 
 
 def test_unknown_or_hidden_descriptor_lists_the_visible_objects():
-    scene = build_scene("task1", 0)
+    scene = build_scene("task1", 0, clutter=0)  # the bare scene: the eraser and the box it hides
     frame = scene.world.render("cam1", depth=False)
     seg = SimSegmenter.for_world(scene.world)
     with pytest.raises(UnknownObjectError, match="visible objects: eraser") as err:

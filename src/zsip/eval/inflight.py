@@ -497,6 +497,8 @@ def _pool(todo: list[Job], args: tuple, runtime: Runtime, workers: int, per_work
                 yield from handle(events.get(timeout=0.5))
             except queue.Empty:
                 pass
+            while suspects and sum(1 for w in solo if w not in gone) < workers:  # each suspect alone
+                solo[spawn(1, 1)] = suspects.popleft()
             if time.monotonic() - last_check < 1.0:
                 continue
             last_check = time.monotonic()
@@ -531,10 +533,6 @@ def _pool(todo: list[Job], args: tuple, runtime: Runtime, workers: int, per_work
                 suspects.extend(lost)
                 if pending:
                     spawn(per_worker, cap)  # a worker in its place for what is still to run
-            while suspects and sum(1 for w in solo if w not in gone) < workers:
-                job = suspects.popleft()
-                wid = spawn(1, 1)
-                solo[wid] = job
     finally:
         for q in inbox.values():  # workers still asking get told to stop
             with contextlib.suppress(Exception):  # a closed queue

@@ -164,31 +164,23 @@ class SafetyGuard:
             self.point(pts[-1], what, min_height)
 
     # ------------------------------------------------------------ how fast, how hard
+    def _at_most(self, value: float, limit: float, what: str, quantity: str, unit: str, words: str) -> float:
+        """``value`` when it is a positive number within ``limit``; otherwise the refusal that says which and by how much."""
+        if not np.isfinite(value) or value <= 0:
+            raise MalformedTarget(what, f"{quantity} {value} is not a positive number")
+        if value > limit + 1e-12:
+            raise Refusal(what, quantity, value, limit, unit, words)
+        return float(value)
+
     def tcp_speed(self, v: float, what: str) -> float:
-        if not np.isfinite(v) or v <= 0:
-            raise MalformedTarget(what, f"speed {v} is not a positive number")
-        if v > self.motion.max_tcp_speed + 1e-12:
-            raise Refusal(what, "TCP speed", v, self.motion.max_tcp_speed, "m/s", "above the speed limit")
-        return float(v)
+        return self._at_most(v, self.motion.max_tcp_speed, what, "TCP speed", "m/s", "above the speed limit")
 
     def joint_speed(self, fraction: float, what: str) -> float:
-        if not np.isfinite(fraction) or fraction <= 0:
-            raise MalformedTarget(what, f"velocity scale {fraction} is not a positive number")
-        if fraction > self.motion.max_joint_speed_fraction + 1e-12:
-            raise Refusal(what, "joint velocity scale", fraction, self.motion.max_joint_speed_fraction, "",
-                          "of the joint velocity limits, above the speed limit")
-        return float(fraction)
+        return self._at_most(fraction, self.motion.max_joint_speed_fraction, what, "joint velocity scale", "",
+                             "of the joint velocity limits, above the speed limit")
 
     def contact_force(self, f: float, what: str) -> float:
-        if not np.isfinite(f) or f <= 0:
-            raise MalformedTarget(what, f"force {f} is not a positive number")
-        if f > self.motion.max_contact_force + 1e-12:
-            raise Refusal(what, "contact force", f, self.motion.max_contact_force, "N", "above the force limit")
-        return float(f)
+        return self._at_most(f, self.motion.max_contact_force, what, "contact force", "N", "above the force limit")
 
     def grasp_force(self, f: float, what: str) -> float:
-        if not np.isfinite(f) or f <= 0:
-            raise MalformedTarget(what, f"grasp force {f} is not a positive number")
-        if f > self.motion.max_grasp_force + 1e-12:
-            raise Refusal(what, "grasp force", f, self.motion.max_grasp_force, "N", "above the force limit")
-        return float(f)
+        return self._at_most(f, self.motion.max_grasp_force, what, "grasp force", "N", "above the force limit")

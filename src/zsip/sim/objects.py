@@ -676,7 +676,8 @@ def sticky_notes(name: str = "sticky_notes", *, rng: np.random.Generator | None 
     return ObjectSpec(name, f"{colour} sticky notes, pad of post-it notes", parts, 0.05, H)
 
 
-COIN_METALS = {"gold": ((200, 170, 90), "1"), "silver": ((190, 192, 198), "50"), "copper": ((184, 115, 70), "5")}
+#: the coins' metals: brass and copper, not silver, which would make "the silver can" (the tin) ambiguous
+COIN_METALS = {"gold": ((200, 170, 90), "1"), "brass": ((214, 186, 110), "50"), "copper": ((184, 115, 70), "5")}
 
 
 def coin(name: str = "coin", *, rng: np.random.Generator | None = None) -> ObjectSpec:

@@ -834,7 +834,8 @@ class World:
         m, d = self.model, self.data
         bid = m.body(name).id
         mine = m.geom_bodyid == bid
-        keep = mine | np.isin(np.arange(m.ngeom), [m.geom("table").id])
+        own_shadow = [g for g, info in self._shadows.items() if info[0] == bid]
+        keep = mine | np.isin(np.arange(m.ngeom), [m.geom("table").id, *own_shadow])
         saved = m.geom_group.copy()
         m.geom_group[~keep & (m.geom_group != HIDDEN_GROUP)] = 5  # a group no option draws
         try:
