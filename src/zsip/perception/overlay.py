@@ -376,6 +376,8 @@ def _offsets(w: int, h: int, cap: int, r0: float, max_dist: float | None, far: b
     return off, dirs
 
 
+_BESIDE = 0.3  # a label farther than this (cap heights) beyond touching its mark gets a leader
+
 _STEPS = np.array([0.0, 0.4, 0.9, 1.5, 2.3, 3.3, 4.7, 6.5, 9.0])  # in cap heights
 
 
@@ -487,7 +489,7 @@ class _Placement:
         dx = np.maximum(np.maximum(x0 - mark[:, 0], mark[:, 0] - x1), 0.0)
         dy = np.maximum(np.maximum(y0 - mark[:, 1], mark[:, 1] - y1), 0.0)
         dist = np.hypot(dx, dy)
-        near = dist <= mark_r + self.gap + 0.45 * self.cap  # beside its mark: drawn without a (long) leader
+        near = dist <= mark_r + self.gap + _BESIDE * self.cap  # beside its mark: drawn without a (long) leader
         tick = per([r.tick for r in reqs], bool)
         self._unambiguous(reqs, own, boxes, valid, near & ~has_region & ~tick)
         cost = dist + weight * 0.75 * self.cap * (1.0 - cos)
@@ -527,7 +529,7 @@ class _Placement:
                                np.minimum(np.maximum(m[1], boxes[:, 1]), boxes[:, 3])])
         v = end - m
         dist = np.hypot(v[:, 0], v[:, 1])
-        long = (dist > req.mark_r + self.gap + 0.45 * self.cap) & (not req.optional) & (req.region is None)
+        long = (dist > req.mark_r + self.gap + _BESIDE * self.cap) & (not req.optional) & (req.region is None)
         drawn = long | (req.tick and req.region is None)
         rim = req.mark_r if req.rim is None else req.rim
         start = m + v / np.maximum(dist, 1e-9)[:, None] * rim
