@@ -113,7 +113,7 @@ def test_tiles_on_other_objects_are_not_offered():
     for name in dropped:  # each dropped tile's centre is on (or within 1 cm of) an object other than the target
         x, y = (round(v) for v in tiles.centre(name))
         seen = {frame.labels[i] for i in np.unique(frame.seg[y - 10:y + 11, x - 10:x + 11])}
-        assert seen & {"cardboard_box", "green_structure"}, (name, seen)
+        assert seen - {"background", "table", "robot", "marker", "red_block"}, (name, seen)  # any other object
     listed = q.system.split("Tiles: ")[1].split("\n")[0].split(", ")
     assert listed == offered  # the prompt names only the offered tiles
     vlm.replies = [f"- Thought: there.\n- Keypoint: P5\n- Place tile: {dropped[0]}",

@@ -41,11 +41,14 @@ def test_the_sweep_executes_every_offered_option_and_types_every_outcome():
     records = sweep(config, workers=1)
     assert {r.primitive for r in records} == {"lift", "push"}
     assert all(r.failure in TYPED for r in records), {r.failure for r in records}
-    lifts = [r for r in records if r.primitive == "lift"]
-    assert lifts and all(r.offered and r.success and r.goal_visible for r in lifts)  # the word is read in cam2
+    lifts = [r for r in records if r.primitive == "lift" and r.object == "eraser"]
+    assert lifts and all(r.offered and r.task_object and r.success and r.goal_visible for r in lifts)  # read in cam2
     assert all(r.action["kind"] == r.primitive for r in records if r.offered)
+    assert all(not r.task_object for r in records if r.object not in ("eraser", None))  # the rest is desk clutter
     rows = {(r["task"], r["primitive"]): r for r in summarise(records)}
-    assert rows[("task6", "lift")]["offered"] == len(lifts) == rows[("task6", "lift")]["succeeded"]
+    offered = [r for r in records if r.primitive == "lift" and r.offered]
+    assert rows[("task6", "lift")]["offered"] == len(offered)
+    assert rows[("task6", "lift")]["succeeded"] == sum(r.success for r in offered)
     text = table(records)
     assert "| task6 | lift |" in text and "| task6 | push |" in text
     assert totals(records)["lift"]["untyped"] == 0

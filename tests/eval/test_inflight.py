@@ -39,7 +39,7 @@ def sleepy(job: Job, delay: float) -> dict:
         if job.seed == 3:
             raise RuntimeError("this episode breaks")
         return {"task": job.task, "method": job.method, "vlm": job.vlm, "seed": job.seed, "success": True,
-                "status": "resolved", "metrics": {}, "calls": {"model_wall_s": delay}, "pid": os.getpid()}
+                "status": "resolved", "metrics": {}, "calls": {"model_wait_s": delay}, "pid": os.getpid()}
     finally:
         with _live_lock:
             _live["now"] -= 1
@@ -73,7 +73,7 @@ def test_the_count_in_flight_follows_the_measured_latency(monkeypatch):
     for _ in range(4):  # CPU-bound episodes: 3 s of CPU, no wait
         fast.started()
         cpu["t"] += 3.0
-        fast.finished({"calls": {"model_wall_s": 0.0}})
+        fast.finished({"calls": {"model_wait_s": 0.0}})
     assert fast.target() == 2  # ceil(1.25 x 1)
     slow = InFlightSizer(cap=32)
     cpu["t"] = 0.0
@@ -81,7 +81,7 @@ def test_the_count_in_flight_follows_the_measured_latency(monkeypatch):
     for _ in range(4):  # 3 s of CPU, 5 calls of 5 s
         slow.started()
         cpu["t"] += 3.0
-        slow.finished({"calls": {"model_wall_s": 25.0}})
+        slow.finished({"calls": {"model_wait_s": 25.0}})
     assert slow.target() == 12  # ceil(1.25 x 28 / 3)
     assert InFlightSizer(cap=6, latency_hint_s=5.0).target() == 6  # the memory cap holds
     assert InFlightSizer(fixed=3).target() == 3

@@ -90,8 +90,8 @@ def test_an_object_wider_than_the_open_fingers_is_not_offered_for_grasp_or_lift(
     for kind in ("grasp", "lift"):
         with pytest.raises(PolicyError, match="cannot be grasped: too wide"):
             bench.question(kind, "tin")
-    q, _ = bench.question("lift", "screw")  # the small screw beside it is
-    assert q.keypoints
+    q, _ = bench.question("push", "tin")  # it can still be pushed
+    assert q.lines
     bench.close()
 
 

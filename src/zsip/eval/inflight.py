@@ -19,7 +19,7 @@ L) / C)`` per worker, where ``C`` is the CPU seconds an episode costs (the
 process's CPU time per finished episode) and ``L`` its seconds of model wait
 (the calls' wall time, rate-limit waits included; before an episode has
 ended, the calls so far times :data:`CALLS_PRIOR`, or the oracle's simulated
-latency times it). With the oracle at zero latency that is 1 per worker
+latency times it; a call's own CPU, the oracle's reasoning, is not wait). With the oracle at zero latency that is 1 per worker
 (the CPU-bound sweep of before); at 5 s a call about 10. The count is capped
 by memory: an in-flight episode holds about :data:`EPISODE_MB` MB, a worker
 about :data:`WORKER_MB` MB, and all of them together stay within 75 % of the
@@ -178,7 +178,7 @@ class InFlightSizer:
         with self._lock:
             self._active -= 1
             self._done += 1
-            self._wait_s += float((row.get("calls") or {}).get("model_wall_s", 0.0))
+            self._wait_s += float((row.get("calls") or {}).get("model_wait_s", 0.0))
 
     def estimate(self) -> tuple[float, float]:
         """(CPU seconds, model-wait seconds) per episode, as measured so far."""
@@ -193,7 +193,7 @@ class InFlightSizer:
             wait_per = wait / done
         else:
             calls = callstats.process_totals()
-            per_call = calls.model_wall_s / calls.model_calls if calls.model_calls else self.latency_hint_s
+            per_call = calls.model_wait_s / calls.model_calls if calls.model_calls else self.latency_hint_s
             wait_per = per_call * CALLS_PRIOR
         return cpu_per, wait_per
 

@@ -35,7 +35,7 @@ in what they ask, never in how a pixel becomes a robot target:
     eraser is gripped from its foot); where the pads would meet its sides at
     a point only (a rim, a step's corner), the TCP is tried lower (the
     object's median and low heights there), and each pad must meet a side
-    along 8 mm of its width; between the open fingers and those sides nothing
+    along 8 mm of its width and 5 mm up from the fingertips; between the open fingers and those sides nothing
     (a sloping part of the target, a thin neighbour) may stand above the
     fingertips, or the closing fingers would catch on it;
   - when no axis works at the keypoint, the nearest point of the object where
@@ -78,6 +78,7 @@ FOOTPRINT_MARGIN_M = 0.003
 TABLE_LEVEL_M = 0.003  # surfaces this low are the table (a sheet, the marker): fingertips may touch them
 ANTIPODAL_MAX_DEG = 25.0
 MIN_CONTACT_M = 0.008  # each pad must meet the object's side along this much of its 2.1 cm width
+MIN_GRIP_M = 0.005  # and this far up from the fingertips (a 4.6 mm stack of coins is too flat to hold)
 CONTACT_DEPTH_M = 0.002  # a side "meets" the pad within this of the outermost point
 CONTACT_BIN_M = 0.002
 YAW_STEPS = 12
@@ -324,12 +325,12 @@ def _try(cloud: _Cloud, mask, normals, frame: Frame, c_xy, yaw: float):
     heights = cloud.target[band, 2]
     axis = np.array([np.cos(yaw), np.sin(yaw)])
     why = (f"too flat to grip: {1000 * float(heights.max()):.1f} mm high, the pads need "
-           f"{1000 * (MIN_GRASP_TCP_M - FINGERTIP_BELOW_TCP_M + 0.003):.1f} mm")
+           f"{1000 * (MIN_GRASP_TCP_M - FINGERTIP_BELOW_TCP_M + MIN_GRIP_M):.1f} mm")
     for pct in (90, 50, 10):
         top = float(np.percentile(heights, pct))
         z = max(top - GRASP_BELOW_TOP_M, MIN_GRASP_TCP_M)
         tip = z - FINGERTIP_BELOW_TCP_M
-        wall = band & (cloud.target[:, 2] >= tip + 0.003)  # what stands as high as the pads (solid below its top)
+        wall = band & (cloud.target[:, 2] >= tip + MIN_GRIP_M)  # what the pads can grip (solid below its top)
         if wall.sum() < 3:
             continue
         if cloud.target_at_border[wall].any():

@@ -282,11 +282,31 @@ def _finish_material(spec: mujoco.MjSpec, rgba, finish: str) -> str:
     return name
 
 
+_DIGESTS: dict[int, tuple] = {}
+
+
+def _digest(image: np.ndarray) -> str:
+    """A content hash of ``image``, remembered for the array itself (the library's pictures are cached arrays,
+    shared by every scene: hashing them again each build would cost a scene build tens of ms)."""
+    import hashlib
+    import weakref
+
+    hit = _DIGESTS.get(id(image))
+    if hit is not None and hit[0]() is image:
+        return hit[1]
+    key = hashlib.blake2b(np.ascontiguousarray(image).tobytes(), digest_size=8).hexdigest()
+    try:
+        _DIGESTS[id(image)] = (weakref.ref(image), key)
+    except TypeError:
+        pass
+    if len(_DIGESTS) > 4096:
+        _DIGESTS.clear()
+    return key
+
+
 def _texture_material(spec: mujoco.MjSpec, image: np.ndarray, finish: str) -> str:
     """A material showing ``image`` (one texture per distinct picture in a scene)."""
-    import hashlib
-
-    key = hashlib.blake2b(np.ascontiguousarray(image).tobytes(), digest_size=8).hexdigest()
+    key = _digest(image)
     name = f"tex_{key}_{finish}"
     if spec.material(name) is None:
         if spec.texture(f"tex_{key}") is None:

@@ -92,18 +92,14 @@ def grow(poly: np.ndarray, by: float) -> np.ndarray:
 
 
 def overlap(a: np.ndarray, b: np.ndarray) -> bool:
-    """Whether two convex polygons overlap (separating axis test)."""
+    """Whether two convex polygons overlap (separating axis test, every edge normal of both at once)."""
     if a[:, 0].max() < b[:, 0].min() or b[:, 0].max() < a[:, 0].min() or a[:, 1].max() < b[:, 1].min() \
             or b[:, 1].max() < a[:, 1].min():
         return False
-    for poly in (a, b):
-        for i in range(len(poly)):
-            e = poly[(i + 1) % len(poly)] - poly[i]
-            n = np.array([-e[1], e[0]])
-            pa, pb = a @ n, b @ n
-            if pa.max() < pb.min() or pb.max() < pa.min():
-                return False
-    return True
+    edges = np.concatenate([np.roll(a, -1, 0) - a, np.roll(b, -1, 0) - b])
+    normals = np.stack([-edges[:, 1], edges[:, 0]], 1)
+    pa, pb = a @ normals.T, b @ normals.T  # (vertices, axes)
+    return not bool(np.any((pa.max(0) < pb.min(0)) | (pb.max(0) < pa.min(0))))
 
 
 def yaw_quat(yaw: float) -> tuple[float, float, float, float]:
@@ -284,6 +280,8 @@ def _unique(spec: lib.ObjectSpec, names: set[str]) -> lib.ObjectSpec:
 
 def _find_spot(spec, rng, zones, taken, points, viewpoints, shadows, near: Placed | None, anchor):
     """A free pose (pos, yaw) for ``spec``, or None after :data:`TRIES` draws."""
+    boxes = np.array([[*z.polygon.min(0), *z.polygon.max(0)] for z in zones]).reshape(-1, 4)
+    heights = np.array([z.max_height for z in zones])
     corners = lib.footprint_corners(spec)
     lo, hi = corners.min(0), corners.max(0)
     half = (hi - lo) / 2
@@ -304,7 +302,10 @@ def _find_spot(spec, rng, zones, taken, points, viewpoints, shadows, near: Place
         if fp[:, 0].min() < BOUNDS_X[0] or fp[:, 0].max() > BOUNDS_X[1] or fp[:, 1].min() < BOUNDS_Y[0] \
                 or fp[:, 1].max() > BOUNDS_Y[1]:
             continue
-        if any(z.max_height < height and overlap(z.polygon, fp) for z in zones):
+        lo2, hi2 = fp.min(0), fp.max(0)
+        close = np.flatnonzero((boxes[:, 0] <= hi2[0]) & (boxes[:, 2] >= lo2[0]) & (boxes[:, 1] <= hi2[1])
+                               & (boxes[:, 3] >= lo2[1]) & (heights < height))
+        if any(overlap(zones[i].polygon, fp) for i in close):
             continue
         if any(overlap(grow(t, GAP), fp) for t in taken):
             continue

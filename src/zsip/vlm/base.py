@@ -516,14 +516,18 @@ class BaseVLM(ABC):
             latency = time.perf_counter() - t
             return out
 
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         try:
             got = call_with_retries(once, self.settings.retry, what=self.spec)
         except BaseException:
-            callstats.note(attempts=attempts, model_wall_s=time.perf_counter() - t0)
+            wall = time.perf_counter() - t0
+            callstats.note(attempts=attempts, model_wall_s=wall, model_wait_s=max(0.0, wall - time.thread_time() + c0))
             raise
         wall = time.perf_counter() - t0
-        callstats.note(model_calls=1, attempts=attempts, model_wall_s=wall)
+        # the wait is what this thread did not compute: a model's latency, a rate-limit wait (a local model's or
+        # the oracle's own reasoning is CPU, not wait)
+        callstats.note(model_calls=1, attempts=attempts, model_wall_s=wall,
+                       model_wait_s=max(0.0, wall - (time.thread_time() - c0)))
         usage = self._fill_usage(got.usage, msgs, got.text)
         if limiter is not None:
             limiter.settle(reserved, usage.total_tokens)

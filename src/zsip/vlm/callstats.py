@@ -25,6 +25,7 @@ class CallStats:
     model_calls: int = 0  # requests a model answered (a cache hit is not one; each counts once, retries apart)
     attempts: int = 0  # requests sent, retries included
     model_wall_s: float = 0.0  # seconds spent in model calls, retries and rate-limit waits included
+    model_wait_s: float = 0.0  # ... of which the calling thread did not compute (latency, waits): what overlaps
     cache_hits: int = 0
     cache_writes: int = 0
     rate_waits: int = 0  # times a request waited for the rate limiter
@@ -38,6 +39,7 @@ class CallStats:
     def to_dict(self) -> dict[str, float]:
         d = asdict(self)
         d["model_wall_s"] = round(d["model_wall_s"], 3)
+        d["model_wait_s"] = round(d["model_wait_s"], 3)
         d["rate_wait_s"] = round(d["rate_wait_s"], 3)
         return d
 
