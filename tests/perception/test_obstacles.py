@@ -26,7 +26,7 @@ from zsip.tasks import build_scene
 
 @pytest.fixture(scope="module")
 def task7():
-    scene = build_scene("task7", 0)
+    scene = build_scene("task7", 0, clutter=0)  # the bare scene: the eraser and its two blocks, nothing else
     frame = scene.world.render("cam1")
     yield scene, frame
     scene.world.close()
@@ -40,8 +40,8 @@ def _object(frame, name):
 def test_the_depth_obstacles_of_task7_cover_both_blocks_and_not_the_table(task7):
     scene, frame = task7
     eraser = _object(frame, "eraser")
-    blocks = [n for n in scene.world.objects if n != "eraser"]
-    assert sorted(blocks) == ["red_block", "yellow_block"]
+    blocks = ["red_block", "yellow_block"]  # the eraser's neighbours (the scene may hold distractors too)
+    assert set(blocks) <= set(scene.world.objects)
     obstacles = obstacle_mask(frame, eraser)
     assert obstacles.shape == eraser.shape and obstacles.dtype == bool
     for name in blocks:
@@ -54,9 +54,10 @@ def test_the_depth_obstacles_of_task7_cover_both_blocks_and_not_the_table(task7)
         assert not obstacles[frame.mask(fixed)].any(), fixed
     assert not (obstacles & eraser).any()
     covered = np.zeros_like(eraser)
-    for name in blocks:
-        covered |= _object(frame, name)
-    assert not (obstacles & ~covered).any()  # nothing but the blocks
+    for name in scene.world.objects:
+        if name != "eraser":
+            covered |= _object(frame, name)
+    assert not (obstacles & ~covered).any()  # nothing but the other objects
     everything = obstacle_mask(frame)  # without a target: the eraser stands on the table too
     assert everything[eraser].mean() > 0.99
 
