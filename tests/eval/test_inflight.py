@@ -57,7 +57,7 @@ def test_a_worker_keeps_k_in_flight_and_a_crash_stays_with_its_episode():
     _live.update(now=0, most=0)
     jobs = iter(fake_jobs(12))
     events = []
-    n = run_episodes(lambda: next(jobs, None), (0.2,), events.append, in_flight=4, fn=sleepy)
+    n = run_episodes(lambda: next(jobs, None), (0.2,), events.append, in_flight=4, fn=sleepy, stagger_s=0)
     rows = [e[2] for e in events if e[0] == "row"]
     assert n == 12 and len(rows) == 12 and _live["most"] == 4
     assert sum(1 for e in events if e[0] == "start") == 12
@@ -67,24 +67,27 @@ def test_a_worker_keeps_k_in_flight_and_a_crash_stays_with_its_episode():
 
 
 def test_the_count_in_flight_follows_the_measured_latency(monkeypatch):
+    from zsip.vlm import callstats
+
     cpu = {"t": 0.0}
     monkeypatch.setattr(inflight, "_process_cpu", lambda: cpu["t"])
+    monkeypatch.setattr(callstats, "process_totals", lambda: callstats.CallStats())  # no call made yet
     fast = InFlightSizer(cap=32)
-    for _ in range(4):  # CPU-bound episodes: 3 s of CPU, no wait
+    for _ in range(4):  # CPU-bound episodes: 3 s of CPU, a few waits
         fast.started()
         cpu["t"] += 3.0
-        fast.finished({"calls": {"model_wait_s": 0.0}})
-    assert fast.target() == 2  # ceil(1.25 x 1)
+        fast.finished({"calls": {"model_wait_s": 0.2}})
+    assert fast.estimate() == pytest.approx((3.0, 0.2)) and fast.target() == 1  # 1.07: not worth a thread
     slow = InFlightSizer(cap=32)
-    cpu["t"] = 0.0
-    slow._cpu0 = 0.0
     for _ in range(4):  # 3 s of CPU, 5 calls of 5 s
         slow.started()
         cpu["t"] += 3.0
         slow.finished({"calls": {"model_wait_s": 25.0}})
-    assert slow.target() == 12  # ceil(1.25 x 28 / 3)
-    assert InFlightSizer(cap=6, latency_hint_s=5.0).target() == 6  # the memory cap holds
-    assert InFlightSizer(fixed=3).target() == 3
+    assert slow.target() == 10  # (3 + 25) / 3 = 9.3
+    # before the worker has measured anything: the priors, 8 s of CPU and 5 calls of the oracle's latency
+    assert InFlightSizer(cap=32, latency_hint_s=5.0).target() == 4  # (8 + 25) / 8 = 4.1
+    assert InFlightSizer(cap=3, latency_hint_s=5.0).target() == 3  # the memory cap holds
+    assert InFlightSizer(fixed=7).target() == 7
 
 
 def test_a_worker_process_that_dies_takes_only_its_culprit_down(tmp_path):
@@ -171,3 +174,35 @@ def test_in_flight_and_latency_settings_are_checked():
     workers, per, cap = inflight.plan(BenchConfig(["task1"], ["zsip"], workers=2, in_flight=5), 20)
     assert (workers, per) == (2, 3) and cap >= 1
     assert inflight.plan(BenchConfig(["task1"], ["zsip"], workers=4, in_flight=0), 2)[:2] == (2, None)
+
+
+def test_the_commands_offer_the_options():
+    from typer.testing import CliRunner
+
+    from zsip.cli import app
+
+    bench = CliRunner().invoke(app, ["bench", "--help"], terminal_width=200).output
+    for opt in ("--in-flight", "--oracle-latency", "--oracle-jitter", "--no-cache", "--rpm", "--tpm"):
+        assert opt in bench
+    run = CliRunner().invoke(app, ["run", "--help"], terminal_width=200).output
+    for opt in ("--oracle-latency", "--cache"):
+        assert opt in run
+
+
+def test_a_runtime_travels_as_json_to_workers_that_did_not_get_it(monkeypatch, tmp_path):
+    from zsip.vlm.ratelimit import FileStore, RateLimit, RayStore
+
+    rt = Runtime(cache=str(tmp_path / "c"), rate_store=FileStore(tmp_path), rate_limits={"*": RateLimit.per_minute(60)},
+                 oracle_latency=5.0, oracle_jitter=1.0)
+    back = inflight.runtime_from_json(inflight.runtime_to_json(rt))
+    assert back.rate_limits == rt.rate_limits and back.rate_store.folder == tmp_path
+    assert (back.cache, back.oracle_latency, back.oracle_jitter) == (rt.cache, 5.0, 1.0)
+    ray_rt = inflight.runtime_from_json(inflight.runtime_to_json(Runtime(rate_store=RayStore("w", "ns"))))
+    assert (ray_rt.rate_store.name, ray_rt.rate_store.namespace) == ("w", "ns")
+    monkeypatch.setattr(inflight, "_installed", False)
+    monkeypatch.setattr(inflight, "_runtime", Runtime())
+    monkeypatch.setenv(inflight.RUNTIME_ENV, inflight.runtime_to_json(rt))
+    try:
+        assert inflight.current_runtime().oracle_latency == 5.0  # what a Ray worker does
+    finally:
+        inflight.worker_setup(Runtime())

@@ -14,13 +14,16 @@ core by default), overlap with the model from the threads.
 
 How many in flight (``--in-flight K``: that many over the whole sweep, shared
 out among the workers; default ``0``: sized by each worker as it goes) —
-enough that the CPU is still busy while the others wait: ``ceil(1.25 x (C +
-L) / C)`` per worker, where ``C`` is the CPU seconds an episode costs (the
-process's CPU time per finished episode) and ``L`` its seconds of model wait
-(the calls' wall time, rate-limit waits included; before an episode has
-ended, the calls so far times :data:`CALLS_PRIOR`, or the oracle's simulated
-latency times it; a call's own CPU, the oracle's reasoning, is not wait). With the oracle at zero latency that is 1 per worker
-(the CPU-bound sweep of before); at 5 s a call about 10. The count is capped
+enough that the CPU is still busy while the others wait: ``(C + L) / C`` per
+worker, rounded up (from a quarter above a whole number), where ``C`` is the
+CPU seconds an episode costs (the process's CPU time per episode, once it has
+spent :data:`MEASURE_AFTER_S`; :data:`CPU_PRIOR_S` before) and ``L`` its
+seconds of model wait (the calls' wall time less the CPU the calling thread
+spent in them, rate-limit waits included; before an episode has ended, the
+calls so far times :data:`CALLS_PRIOR`, or the oracle's simulated latency
+times it). With the oracle at zero latency that is 1 per worker (the
+CPU-bound sweep of before); at 5 s a call about 5 (an episode: about 8 s of
+CPU and 7 calls). Episodes start :data:`STAGGER_S` apart. The count is capped
 by memory: an in-flight episode holds about :data:`EPISODE_MB` MB, a worker
 about :data:`WORKER_MB` MB, and all of them together stay within 75 % of the
 memory available when the sweep starts.
@@ -44,6 +47,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import json
 import logging
 import math
 import os
@@ -52,7 +56,7 @@ import threading
 import time
 import traceback
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -63,14 +67,21 @@ log = logging.getLogger(__name__)
 
 #: model calls an episode makes, before any has ended (measured: 3-7 for the eight tasks)
 CALLS_PRIOR = 5
-#: CPU seconds an episode costs, before any has ended (the oracle sweep's measure: 97 s for 32 episodes)
-CPU_PRIOR_S = 3.0
-#: how far above the break-even count a worker keeps in flight (bursts of CPU, uneven episodes)
-HEADROOM = 1.25
-#: resident memory of an in-flight episode (world, robot, one OpenGL context, its frames) and of a worker's
-#: own (libraries, OCR models), in MB: what caps the count
-EPISODE_MB = 160
-WORKER_MB = 1300
+#: CPU seconds an episode costs, before the worker has measured it (8 tasks x zsip, pivot with the oracle,
+#: on a 2-core CPU: 280 s for 32 episodes, rendering threads included)
+CPU_PRIOR_S = 8.0
+#: CPU seconds a worker spends before it trusts its own measure of an episode's
+MEASURE_AFTER_S = 10.0
+#: how far above the break-even count a worker keeps in flight, and how much above a whole number the
+#: break-even may be before it rounds up (a CPU-bound sweep's few waits are not worth a thread)
+HEADROOM = 1.0
+ROUND_UP_FROM = 0.25
+#: seconds between starting two episodes in a worker (their CPU bursts and memory peaks then do not coincide)
+STAGGER_S = 0.5
+#: resident memory of an in-flight episode (world and robot: 90 MB, one OpenGL context: 80 MB, its frames,
+#: fragmentation) and of a worker's own (libraries, OCR and embedding models), in MB: what caps the count
+EPISODE_MB = 250
+WORKER_MB = 900
 #: most episodes a worker keeps in flight, whatever the estimate
 MAX_PER_WORKER = 32
 
@@ -90,6 +101,50 @@ class Runtime:
 
 _runtime = Runtime()
 _runtime_lock = threading.Lock()
+_installed = False
+#: the environment variable a driver leaves its runtime in (JSON) for workers it does not start itself (Ray's)
+RUNTIME_ENV = "ZSIP_RUNTIME"
+
+
+def runtime_to_json(runtime: Runtime) -> str:
+    """``runtime`` as JSON (the store by kind and place, the limits by their fields)."""
+    from zsip.vlm.ratelimit import FileStore, MemoryStore, RayStore
+
+    d = {f.name: getattr(runtime, f.name) for f in fields(runtime)}
+    store = runtime.rate_store
+    if isinstance(store, RayStore):
+        d["rate_store"] = {"kind": "ray", "name": store.name, "namespace": store.namespace}
+    elif isinstance(store, FileStore):
+        d["rate_store"] = {"kind": "file", "folder": str(store.folder)}
+    elif isinstance(store, MemoryStore):
+        d["rate_store"] = {"kind": "memory"}
+    elif store is not None:
+        raise TypeError(f"a runtime's rate store must be a FileStore, MemoryStore or RayStore, got {store!r}")
+    if runtime.rate_limits is not None:
+        d["rate_limits"] = {k: v.to_dict() for k, v in runtime.rate_limits.items()}
+    return json.dumps(d)
+
+
+def runtime_from_json(text: str) -> Runtime:
+    from zsip.vlm.ratelimit import FileStore, MemoryStore, RateLimit, RayStore
+
+    d = json.loads(text)
+    known = {f.name for f in fields(Runtime)}
+    d = {k: v for k, v in d.items() if k in known}
+    store = d.get("rate_store")
+    if store is not None:
+        kind = store.get("kind")
+        d["rate_store"] = (RayStore(store["name"], store["namespace"]) if kind == "ray" else
+                           FileStore(store["folder"]) if kind == "file" else MemoryStore())
+    if d.get("rate_limits") is not None:
+        d["rate_limits"] = {k: RateLimit.coerce(v) for k, v in d["rate_limits"].items()}
+    return Runtime(**d)
+
+
+def export_runtime(runtime: Runtime) -> None:
+    """Leave ``runtime`` in :data:`RUNTIME_ENV` for the workers this process's children start (a local Ray's
+    workers inherit it; on a cluster, pass it in ``ray.init(runtime_env={"env_vars": {...}})``)."""
+    os.environ[RUNTIME_ENV] = runtime_to_json(runtime)
 
 
 def runtime_for(cfg: BenchConfig, out: str | Path) -> Runtime:
@@ -110,17 +165,31 @@ def runtime_for(cfg: BenchConfig, out: str | Path) -> Runtime:
 
 def worker_setup(runtime: Runtime) -> None:
     """Install ``runtime`` in this process (a worker, a Ray worker, or the driver running episodes itself)."""
-    global _runtime
+    global _runtime, _installed
     from zsip.vlm import ratelimit
 
     with _runtime_lock:
-        _runtime = runtime
+        _runtime, _installed = runtime, True
     ratelimit.configure(runtime.rate_store, runtime.rate_limits)
     if runtime.malloc_arenas:
         _mallopt_arena_max(runtime.malloc_arenas)
 
 
 def current_runtime() -> Runtime:
+    """The runtime :func:`worker_setup` installed; in a process that installed none (a Ray worker), the one
+    its driver exported (:func:`export_runtime`), installed now; else the defaults."""
+    with _runtime_lock:
+        if _installed:
+            return _runtime
+    text = os.environ.get(RUNTIME_ENV, "").strip()
+    if text:
+        try:
+            runtime = runtime_from_json(text)
+        except (ValueError, KeyError, TypeError) as exc:
+            log.warning("%s is not a runtime (%s); running with the defaults", RUNTIME_ENV, exc)
+            runtime = Runtime()
+        worker_setup(runtime)
+        return runtime
     with _runtime_lock:
         return _runtime
 
@@ -133,9 +202,12 @@ def _libc():
 
 
 def _mallopt_arena_max(n: int) -> None:
+    """Few malloc arenas, and every block of 1 MiB or more in a mapping of its own (returned when freed: the
+    frames and render buffers of an episode otherwise stay in the heap, fragmented, after it ends)."""
     libc = _libc()
     if libc is not None and hasattr(libc, "mallopt"):
         libc.mallopt(-8, int(n))  # M_ARENA_MAX
+        libc.mallopt(-3, 1 << 20)  # M_MMAP_THRESHOLD (fixed: glibc would raise it after each large free)
 
 
 def release_memory() -> None:
@@ -187,7 +259,7 @@ class InFlightSizer:
         with self._lock:
             done, active, wait = self._done, self._active, self._wait_s
         cpu = _process_cpu() - self._cpu0
-        cpu_per = cpu / (done + 0.5 * active) if done else CPU_PRIOR_S
+        cpu_per = cpu / max(1.0, done + 0.5 * active) if cpu >= MEASURE_AFTER_S else CPU_PRIOR_S
         cpu_per = max(cpu_per, 0.05)
         if done:
             wait_per = wait / done
@@ -201,7 +273,7 @@ class InFlightSizer:
         if self.fixed:
             return self.fixed
         cpu, wait = self.estimate()
-        return int(min(self.cap, max(1, math.ceil(HEADROOM * (cpu + wait) / cpu))))
+        return int(min(self.cap, max(1, math.ceil(HEADROOM * (cpu + wait) / cpu - ROUND_UP_FROM))))
 
 
 def _process_cpu() -> float:
@@ -223,7 +295,7 @@ def _crash_row(job: Job, message: str, tb: str = "") -> dict:
 
 def run_episodes(next_job: Callable[[], Job | None], args: tuple, emit: Callable[[tuple], None], *,
                  in_flight: int | None = None, cap: int = MAX_PER_WORKER, latency_hint_s: float = 0.0,
-                 fn: Callable[..., dict] | None = None) -> int:
+                 fn: Callable[..., dict] | None = None, stagger_s: float = STAGGER_S) -> int:
     """Run episodes in this process, each on its own thread, until ``next_job()`` returns ``None``.
 
     ``in_flight``: that many at once (``None`` or 0: sized as it goes, at most ``cap``). Each episode is
@@ -269,6 +341,8 @@ def run_episodes(next_job: Callable[[], Job | None], args: tuple, emit: Callable
         threads.append(t)
         threads = [x for x in threads if x.is_alive()]
         n += 1
+        if stagger_s:
+            time.sleep(stagger_s)
     for t in threads:
         t.join()
     return n
