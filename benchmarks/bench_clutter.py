@@ -19,7 +19,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 
 def one(tid: str, seed: int, clutter: int, expert: bool) -> dict:

@@ -107,15 +107,56 @@ def _cpu_s() -> float:
 
 
 # ------------------------------------------------------------------ one sweep
-def sweep(name: str, out: Path, common: dict, **cfg) -> dict:
+def _sweep_child(common: dict, cfg: dict, out: str, live: str) -> None:
+    import zsip  # noqa: F401
     from zsip.eval.bench import BenchConfig, run_bench
     from zsip.eval.inflight import SweepMonitor
 
     monitor = SweepMonitor()
+    done = threading.Event()
+
+    def report():  # the episodes in flight, for the parent's sampler
+        while not done.wait(0.5):
+            Path(live).write_text(str(monitor.in_flight))
+
+    threading.Thread(target=report, daemon=True).start()
+    run_bench(BenchConfig(**common, **cfg), Path(out), monitor=monitor)
+    done.set()
+
+
+def sweep(name: str, out: Path, common: dict, **cfg) -> dict:
+    """One sweep, its driver in a process of its own (so that what one phase leaves in memory is not counted in
+    the next); the monitor's figures are rebuilt from the rows."""
+    from multiprocessing import get_context
+
+    from zsip.eval.bench import read_results
+    from zsip.eval.inflight import SweepMonitor
+
+    monitor = SweepMonitor()
+    before = {(r["task"], r["method"], r["seed"]) for r in read_results(out / "results.jsonl")}
     c0, t0 = _cpu_s(), time.perf_counter()
     with Sampler(monitor) as mem:
-        rows = run_bench(BenchConfig(**common, **cfg), out, monitor=monitor)
+        stop = threading.Event()
+
+        live = Path(tempfile.mkstemp(prefix="zsip-in-flight-")[1])
+
+        def follow():  # episodes in flight, as the sweep's monitor counts them
+            while not stop.wait(0.5):
+                try:
+                    monitor.in_flight = int(live.read_text() or 0)
+                except (OSError, ValueError):
+                    pass
+
+        threading.Thread(target=follow, daemon=True).start()
+        child = get_context("spawn").Process(target=_sweep_child, args=(common, cfg, str(out), str(live)))
+        child.start()
+        child.join()
+        stop.set()
     wall = time.perf_counter() - t0
+    rows = read_results(out / "results.jsonl")
+    for r in rows:
+        if (r["task"], r["method"], r["seed"]) not in before:
+            monitor.finished(r, counted_start=False)
     new = [r for r in rows if r.get("calls") is not None]
     res = {
         "name": name, "wall_s": wall, "cpu_s": _cpu_s() - c0, "episodes": len(rows), "ran": monitor.done,
@@ -289,7 +330,7 @@ def main() -> None:
     root = args.out or Path(tempfile.mkdtemp(prefix="zsip-throughput-"))
     os.environ["ZSIP_RATELIMIT_DIR"] = str(root / "ratelimit")  # this run's windows only (the workers inherit it)
     tasks = list(registry()) if args.tasks == "all" else args.tasks.split(",")
-    common = dict(tasks=tasks, methods=args.methods.split(","), trials=args.trials, save_episodes=False)
+    common = {"tasks": tasks, "methods": args.methods.split(","), "trials": args.trials, "save_episodes": False}
     n = len(tasks) * len(common["methods"]) * args.trials
     print(f"{n} episodes ({len(tasks)} tasks x {common['methods']} x {args.trials} trials), {args.workers} workers, "
           f"{os.cpu_count()} CPUs; sweeps in {root}", flush=True)

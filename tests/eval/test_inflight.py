@@ -141,7 +141,7 @@ def test_worlds_render_the_same_pixels_from_several_threads():
 
 
 def test_episodes_in_flight_give_the_serial_results_and_a_cached_rerun_calls_no_model(tmp_path):
-    base = dict(tasks=["task1"], methods=["passive", "zsip"], trials=1, save_episodes=False)
+    base = {"tasks": ["task1"], "methods": ["passive", "zsip"], "trials": 1, "save_episodes": False}
     serial = run_bench(BenchConfig(workers=1, in_flight=1, cache=False, **base), tmp_path / "serial")
     sweep = tmp_path / "inflight"
     t0 = time.perf_counter()

@@ -71,7 +71,7 @@ def test_every_object_can_be_grasped_or_pushed_by_the_primitives(name):
         landed = np.array(w.object_pose(name).pos)
         assert np.linalg.norm(landed[:2] - np.array(place[:2])) < 0.03, landed
     else:
-        length, width = footprint(w, name)
+        _, width = footprint(w, name)
         across = np.array([-np.sin(YAW), np.cos(YAW)])  # across its length, towards the robot's left
         z = 0.015 if LIBRARY[name].height > 0.01 else 0.012  # coins: the fingertips' lowest pass, 3 mm up
         start, end = push_through(p0, across, width / 2, z, travel=0.07)

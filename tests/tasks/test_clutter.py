@@ -46,7 +46,7 @@ def test_distractors_never_cover_the_goal_the_tasks_objects_or_the_experts_way(t
 def test_clutter_is_seeded_and_leaves_the_tasks_own_objects_where_they_are(tid):
     task = get_task(tid)
     own_a, extra_a, info_a, look_a = _split(task, 4)
-    own_b, extra_b, info_b, look_b = _split(task, 4)
+    _, extra_b, info_b, look_b = _split(task, 4)
     assert [(p.spec.name, p.pos, p.yaw) for p in extra_a] == [(p.spec.name, p.pos, p.yaw) for p in extra_b]
     assert look_a == look_b and info_a == info_b
     bare, none, info0, look0 = _split(task, 4, clutter=0)
@@ -59,7 +59,9 @@ def test_clutter_is_seeded_and_leaves_the_tasks_own_objects_where_they_are(tid):
 
 def test_the_clutter_level_bounds_the_number_of_distractors():
     task = get_task("task6")
-    kinds = lambda info: len({d.split("_")[0] for d in info["distractors"]})  # noqa: E731 - the two coins are one
+    def kinds(info):  # the two coins are one distractor
+        return len({d.split("_")[0] for d in info["distractors"]})
+
     assert all(1 <= kinds(task.facts(s, clutter=1)) <= 1 for s in range(5))
     assert all(kinds(task.facts(s, clutter=8)) >= 5 for s in range(5))
     with pytest.raises(ZsipError, match="clutter must be a non-negative integer"):

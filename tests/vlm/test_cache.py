@@ -133,9 +133,6 @@ def test_a_file_from_another_version_is_moved_aside_never_trusted(tmp_path, capl
 
 
 def _writer(path: str, tag: str, n: int) -> None:
-    from tests.vlm.test_cache import Counting, ask
-    from zsip.vlm import CachedVLM
-
     vlm = CachedVLM(Counting([f"{tag}{i}" for i in range(n)]), path)
     for i in range(n):
         ask(vlm, f"{tag} question {i}")

@@ -227,9 +227,9 @@ def test_workers_in_several_processes_keep_to_one_budget_against_a_429_server(ra
 
 
 def test_a_429_holds_back_every_user_of_the_key_until_retry_after(rate_server, tmp_path):
-    """The server serves 1 request per 2.5 s (Retry-After 2.5); the client's own budget is far higher, so only
+    """The server serves 1 request per 4 s (Retry-After 4); the client's own budget is far higher, so only
     the shared pause keeps the next request of another thread away from the server."""
-    srv = rate_server(1, 2.5, retry_after=2.5)
+    srv = rate_server(1, 4.0, retry_after=4.0)
     ratelimit.configure(FileStore(tmp_path))
     try:
         vlm = make_vlm(f"openai-compatible:m@{srv.url}", rate_limit=RateLimit(requests=1000, window_s=60),
@@ -242,11 +242,12 @@ def test_a_429_holds_back_every_user_of_the_key_until_retry_after(rate_server, t
                 got[name] = vlm.complete(name).text
             stats[name] = s
 
+        seen = callstats.process_totals().rate_limited
         a = threading.Thread(target=call, args=("a",))
-        a.start()  # 429: the key pauses 2.5 s
+        a.start()  # 429: the key pauses 4 s
         deadline = time.time() + 10
-        while time.time() < deadline and not any(st == 429 for _, st in srv.arrivals):
-            time.sleep(0.01)
+        while time.time() < deadline and callstats.process_totals().rate_limited == seen:
+            time.sleep(0.01)  # until a's client has had its 429 and paused the key
         t429 = next(t for t, st in srv.arrivals if st == 429)
         b = threading.Thread(target=call, args=("b",))
         b.start()  # another episode, same key: waits for the pause instead of meeting a 429 of its own
@@ -256,7 +257,7 @@ def test_a_429_holds_back_every_user_of_the_key_until_retry_after(rate_server, t
         ratelimit.configure()
     assert got == {"a": "- Output: go", "b": "- Output: go"}
     after = [t for t, _ in srv.arrivals if t > t429]
-    assert after and min(after) >= t429 + 2.5 - 0.15  # nobody came back before Retry-After
+    assert after and min(after) >= t429 + 4.0 - 0.15  # nobody came back before Retry-After
     assert stats["a"].rate_limited >= 1 and stats["b"].rate_waits >= 1
     assert sum(1 for _, st in srv.arrivals if st == 429) <= 3  # one burst backs off once, not once per user
 

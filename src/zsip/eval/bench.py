@@ -215,7 +215,10 @@ def _execute(todo: list[Job], args: tuple, cfg: BenchConfig, monitor=None) -> It
     if not todo:
         return
     if cfg.executor == "ray":  # rows carry node (Ray node id), host, attempt and executor
+        from zsip.eval.inflight import export_runtime, runtime_for
         from zsip.eval.ray_executor import execute_ray
+
+        export_runtime(runtime_for(cfg, args[0]))  # the cache, latency, limits and clutter, for the Ray workers
 
         yield from execute_ray(todo, args, cfg)
         return

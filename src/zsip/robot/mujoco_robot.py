@@ -205,6 +205,25 @@ class MujocoRobot:
             return self._stopped(f"the arm was stopped {err:.3f} rad short on the line to {_fmt(p_to)}")
         return None, ""
 
+    def _lines_feasible(self, points, R) -> bool:
+        """Whether IK follows the straight lines through ``points`` (orientation ``R``) without a wrist flip.
+
+        A dry run of :meth:`_line`'s waypoint IK from the solution at the first
+        point; nothing moves.
+        """
+        res = self._ik(pose_matrix(points[0], R))
+        if not res.ok:
+            return False
+        q = res.q
+        for a, b in zip(points[:-1], points[1:]):
+            n = max(1, int(np.ceil(np.linalg.norm(np.subtract(b, a)) / LINE_STEP)))
+            for s in np.linspace(0, 1, n + 1)[1:]:
+                r = self.ik.solve(pose_matrix(np.asarray(a) + s * (np.asarray(b) - np.asarray(a)), R), q)
+                if not r.ok or np.abs(r.q - q).max() > 0.3:
+                    return False
+                q = r.q
+        return True
+
     # ----------------------------------------------------------------- contacts, for causes
     def _thing(self, body: int, geom: int) -> str:
         """What a body is called in a cause: an object's name, or the fixed geom's (``table``, ``cam2_post``)."""
@@ -409,8 +428,14 @@ class MujocoRobot:
         d = (end - start)[:2]
         if np.linalg.norm(d) < 0.01:
             return self._result("push", s0, t0, Failure.OUT_OF_BOUNDS, "the push is shorter than 1 cm")
-        # closing axis across the push: the two closed fingers side by side make the widest pusher
-        R = top_down(closest_equivalent_yaw(np.arctan2(d[1], d[0]) + np.pi / 2))
+        # closing axis across the push: the two closed fingers side by side make the widest pusher; the two
+        # fingers are alike, so of the two ways round the one whose straight lines the wrist can follow is taken
+        psi = closest_equivalent_yaw(np.arctan2(d[1], d[0]) + np.pi / 2)
+        R = top_down(psi)
+        if not self._lines_feasible((start + [0, 0, APPROACH], start, end, end + [0, 0, APPROACH]), R):
+            flipped = top_down(psi + np.pi)
+            if self._lines_feasible((start + [0, 0, APPROACH], start, end, end + [0, 0, APPROACH]), flipped):
+                R = flipped
         self._gripper(close=True)
         steps = ((start + [0, 0, APPROACH], None), (start, MOVE_SPEED), (end, PUSH_SPEED),
                  (end + [0, 0, APPROACH], MOVE_SPEED))
@@ -533,6 +558,11 @@ class MujocoRobot:
             self._note((body,))
             failure, reason = Failure.OUT_OF_BOUNDS, f"place: {why}"
         else:
+            low = place + [0, 0, self.limits.min_grasp_tcp_height]
+            if not self._lines_feasible((hover, low), R):  # the wrist cannot come straight down this way round:
+                flipped = R @ np.diag([-1.0, -1.0, 1.0])  # the object turned half round about the vertical
+                if self._lines_feasible((hover, low), flipped):
+                    R = flipped
             failure, reason = self._goto_pose(hover, R)
             if failure is None:
                 failure, reason = self._put_down(place[:2], place[2], R, z_grasp)

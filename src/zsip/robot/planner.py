@@ -11,7 +11,9 @@ within scaled Franka joint velocity, acceleration and jerk limits.
 from __future__ import annotations
 
 import copy
+import threading
 import time
+import zlib
 from dataclasses import dataclass
 
 import mujoco
@@ -141,7 +143,7 @@ class JointPlanner:
 
         ou.setLogLevel(ou.LogLevel.LOG_NONE)  # failures are reported as results, not log lines
         _seed_ompl(ou)
-        self.ob, self.og = ob, og
+        self.ob, self.og, self._ou = ob, og, ou
         space = ob.RealVectorStateSpace(7)
         bounds = ob.RealVectorBounds(7)
         for i in range(7):
@@ -169,6 +171,12 @@ class JointPlanner:
                         contacts=tuple(goal_hits))
         if self._segment_free(q_start, q_goal):
             return Plan(True, np.array([q_start, q_goal]), planning_s=time.perf_counter() - t0)
+        with _OMPL_LOCK:  # OMPL's seed stream is the process's: one planning problem at a time draws from it
+            return self._sample_path(q_start, q_goal, t0)
+
+    def _sample_path(self, q_start, q_goal, t0: float) -> Plan:
+        checker = self.checker
+        _seed_problem(self._ou, q_start, q_goal)
         ss = self.og.SimpleSetup(self.space)
         start_free = not checker.contacts(q_start)
 
@@ -206,17 +214,25 @@ _SEEDED = False
 
 
 def _seed_ompl(ou, seed: int = 20261214) -> None:
-    """Seed OMPL's random stream once per process, before its first planner exists.
-
-    A process then plans the same paths for the same sequence of problems, so
-    a rerun reproduces an episode. Planners draw their seeds from that one
-    stream in order, so an episode's sampled path still depends on what the
-    process planned before it (a worker's earlier episodes).
-    """
+    """Seed OMPL's random stream once per process, before its first planner exists (each problem then
+    reseeds it from itself: :func:`_seed_problem`)."""
     global _SEEDED
     if not _SEEDED:
         ou.RNG.setSeed(seed)
         _SEEDED = True
+
+
+#: held while a problem is seeded and sampled: episodes in flight on several threads plan one at a time
+_OMPL_LOCK = threading.Lock()
+
+
+def _seed_problem(ou, q_start, q_goal) -> None:
+    """Seed OMPL's stream from the problem itself, so its path is the same whatever was planned before it
+    in this process (an in-flight sibling's problems, a worker's earlier episodes): a rerun of an episode,
+    alone or beside others, samples the same paths. Every random stream of the planner (its sampler, the
+    path simplifier) is drawn from that seed under :data:`_OMPL_LOCK`."""
+    key = np.round(np.concatenate([np.asarray(q_start, float), np.asarray(q_goal, float)]), 6).tobytes()
+    ou.RNG.setSeed(zlib.crc32(key) % 2_000_000_000 + 1)  # OMPL takes no 0
 
 
 def _names(contacts) -> str:

@@ -346,7 +346,7 @@ def tube(path, radius: float, n: int = 10, closed: bool = False) -> Mesh:
         N = _unit(N - t * (N @ t))
         B = np.cross(t, N)
         a = np.linspace(0, 2 * np.pi, n + 1)
-        rings.append((np.cos(a)[:, None] * N + np.sin(a)[:, None] * B))
+        rings.append(np.cos(a)[:, None] * N + np.sin(a)[:, None] * B)
     rings = np.array(rings)  # len(P) x (n+1) x 3 (unit directions)
     verts = (P[:, None, :] + radius * rings).reshape(-1, 3)
     normals = rings.reshape(-1, 3)

@@ -78,7 +78,7 @@ def _rgb(r: int, g: int, b: int, a: float = 1.0) -> tuple[float, float, float, f
 
 
 def _u8(rgba) -> tuple[int, int, int]:
-    return tuple(int(round(c * 255)) for c in rgba[:3])
+    return tuple(round(c * 255) for c in rgba[:3])
 
 
 BLACK = _rgb(25, 25, 28)
@@ -596,7 +596,7 @@ def pencil(name: str = "pencil", *, rng: np.random.Generator | None = None) -> O
     parts = [proxy("box", (Lp / 2, rc, flat / 2), (0, 0, flat / 2), rgba=_rgb(*rgb))]
     R = _Ry(np.pi / 2)  # the lathe's axis (z) along +x; its angle 0 then points down: a flat face at the bottom
     at = (-Lp / 2, 0.0, flat / 2)
-    hexa = dict(n=6, phase=-np.pi / 6)
+    hexa = {"n": 6, "phase": -np.pi / 6}
     graphite = M.lathe([(0.0, 0.0), (0.0011, 0.0035)], 6, phase=-np.pi / 6)
     wood = M.lathe([(0.0011, 0.0035), (rc, 0.021)], **hexa)
     body = M.lathe([(rc, 0.021), (rc, 0.155)], **hexa)

@@ -137,7 +137,7 @@ def table_top(finish: str, size: tuple[int, int] = (1024, 1024)) -> np.ndarray:
     freq, phase, slope, tone = (rng.uniform(0.06, 0.11, n), rng.uniform(0, 100, n), rng.uniform(-1, 1, n),
                                 rng.uniform(-0.12, 0.12, n))
     px = 1024 / h  # the grain's frequencies are given for a 1024-pixel table
-    rings = 0.5 + 0.5 * np.sin(((yy * px + warp * px + phase[k]) * freq[k] + 0.004 * xx * px * slope[k]))
+    rings = 0.5 + 0.5 * np.sin((yy * px + warp * px + phase[k]) * freq[k] + 0.004 * xx * px * slope[k])
     t = 0.5 * rings ** 3 + 0.3 * streak + tone[k]
     img = _mix(light, dark, np.clip(t, 0, 1))
     img[(np.arange(h) % plank) < 1] *= 0.93  # the joint between planks (faint: a dark line beside the marker hides it)

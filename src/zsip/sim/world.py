@@ -758,7 +758,7 @@ class World:
             name = m.geom(gid).name
             if not name.startswith("shadow/"):
                 continue
-            _, obj, k = name.split("/")
+            obj = name.split("/")[1]
             spec = by_name[obj].spec
             corners = lib.footprint_corners(spec)
             centre = (corners[:, :2].min(0) + corners[:, :2].max(0)) / 2
@@ -858,6 +858,9 @@ class World:
         keep = mine | np.isin(np.arange(m.ngeom), [m.geom("table").id, *own_shadow])
         saved = m.geom_group.copy()
         m.geom_group[~keep & (m.geom_group != HIDDEN_GROUP)] = 5  # a group no option draws
+        head = m.vis.headlight
+        lamp = (head.diffuse.copy(), head.ambient.copy())
+        head.diffuse[:] = 0.45  # a lamp at the viewer: the side it sees is lit, wherever the sun is
         try:
             ids = np.flatnonzero(mine & (saved != HIDDEN_GROUP))
             lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
@@ -882,6 +885,7 @@ class World:
             return r.render().copy()
         finally:
             m.geom_group[:] = saved
+            head.diffuse[:], head.ambient[:] = lamp
 
     def render(self, camera: str = "cam1", depth: bool | None = None, scale: int = 1) -> Frame:
         """RGB, depth (cam1 only unless asked), segmentation and camera of one view, at the current state.

@@ -393,6 +393,6 @@ class Limiter:
     def rate_limited(self, retry_after: float | None) -> None:
         """A 429: every user of this key waits ``retry_after`` seconds (:data:`DEFAULT_PAUSE_S` if none)."""
         seconds = DEFAULT_PAUSE_S if retry_after is None else max(0.0, float(retry_after))
-        callstats.note(rate_limited=1)
         log.info("rate limit %s: the server said 429; every request with this key waits %.2f s", self.ident, seconds)
         self.store.pause(self.ident, seconds)
+        callstats.note(rate_limited=1)
