@@ -8,7 +8,9 @@ scenes' (Task II with its shadow <= 150 ms), a build after the first <= 0.3 s.
 the bare scenes). The build column is a scene's second build in the process
 (another seed: the first pays for parsing and drawing what is cached), the
 ``cpu ms`` column the process's CPU time per RGB frame (the renderer's threads
-included: steadier than wall time on a shared machine).
+included: steadier than wall time on a shared machine), ``detail cpu ms``
+the same for one native-detail frame (RGB, depth and segmentation at
+``detail_scale`` times the size: what a zoomed view is cut from).
 Prints a table; exits 0 whatever the figures (benchmarks report, tests judge).
 """
 
@@ -36,7 +38,7 @@ def main() -> None:
     first = time.perf_counter() - t
     print(f"first world of the process (parses the Panda): {first:.2f} s; clutter {args.clutter}")
     print(f"{'task':6} {'shadows':>7} {'build s':>8} {'rgb ms':>7} {'cpu ms':>7} {'depth ms':>8} {'seg ms':>7} "
-          f"{'steps/s':>9} {'x realtime':>10}")
+          f"{'detail cpu ms':>13} {'steps/s':>9} {'x realtime':>10}")
     for tid in registry():
         build_scene(tid, 0, clutter=args.clutter).world.close()
         t = time.perf_counter()
@@ -47,12 +49,13 @@ def main() -> None:
         cpu = _cpu_ms(lambda: w.render_rgb("cam1"), 10)
         depth = median_ms(lambda: w.render_depth("cam1"), 10)
         seg = median_ms(lambda: w.render_seg("cam1"), 10)
+        detail = _cpu_ms(lambda: w.render("cam1", scale=w.config.detail_scale), 5)
         n = 5000
         t = time.perf_counter()
         mujoco.mj_step(w.model, w.data, nstep=n)
         rate = n / (time.perf_counter() - t)
         print(f"{tid:6} {str(w.config.shadows):>7} {build:8.3f} {rgb:7.1f} {cpu:7.1f} {depth:8.1f} {seg:7.1f} "
-              f"{rate:9.0f} {rate * w.model.opt.timestep:10.1f}")
+              f"{detail:13.1f} {rate:9.0f} {rate * w.model.opt.timestep:10.1f}")
         w.close()
 
 

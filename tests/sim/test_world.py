@@ -93,3 +93,24 @@ def test_text_is_readable_on_the_eraser_underside_from_below():
     plain = textures.text_image("LEFT", (0.12, 0.05))
     assert np.array_equal(img, plain[:, ::-1])
     assert not np.array_equal(img, plain)
+
+
+def test_a_lone_world_keeps_its_grown_detail_buffer_and_renders_the_same_pixels(world):
+    """Alone in the process a world keeps the offscreen buffer grown between detail frames; with a second
+    world rendering it gives the memory back after each; the pixels are the same either way."""
+    from zsip.sim import world as world_module
+
+    small = world.render_rgb("cam1")
+    detail = world.render_rgb("cam1", scale=2)
+    assert detail.shape == (960, 1280, 3)
+    lone = len(world_module._RENDERING) == 1
+    assert world._grown == ((1280, 960) if lone else None)
+    assert np.array_equal(world.render_rgb("cam1"), small)  # the scale-1 image from inside the grown buffer
+    other = World([Placed(lib.tin(), (0.40, -0.10, 0.0))])
+    try:
+        other.render_rgb("cam1", scale=2)
+        assert np.array_equal(world.render_rgb("cam1", scale=2), detail)
+        assert world._grown is None and other._grown is None  # two rendering: each shrinks after its frame
+    finally:
+        other.close()
+    assert other not in world_module._RENDERING

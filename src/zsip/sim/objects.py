@@ -503,7 +503,7 @@ def _handle(radius: float, height: float, reach: float = 0.02, span: float = 0.0
 
 def strawberry(name: str = "strawberry") -> ObjectSpec:
     """A strawberry, 4 cm long and 3.4 cm across, lying on its side: a tapering red body with yellow seeds
-    in pits, a green calyx of six sepals and a short stalk at its shoulder (+x)."""
+    in pits, a green calyx of seven sepals and a short stalk at its shoulder (+x)."""
     R, L = 0.017, 0.04
     parts = [proxy("ellipsoid", (L / 2, R, R), (0, 0, R), rgba=_rgb(210, 25, 35))]
     t = np.linspace(0.0, 1.0, 18)
@@ -517,9 +517,13 @@ def strawberry(name: str = "strawberry") -> ObjectSpec:
     for k in range(7):
         a = 2 * np.pi * k / 7 + 0.2
         u = np.array([0.0, np.cos(a), np.sin(a)])  # out from the axis, lying back over the shoulder
-        s = np.linspace(0, 1, 7)[:, None]
-        spine = np.array([L / 2 - 0.0015, 0, R])[None, :] + s * 0.014 * u[None, :] - s ** 1.5 * np.array([0.007, 0, 0])
-        wdt = 0.0042 * np.sin(np.pi * np.clip(s[:, 0] * 0.9 + 0.1, 0, 1)) ** 0.7
+        s = np.linspace(0, 1, 9)[:, None]
+        # the leaf lies back over the shoulder on the skin (1 mm out, its tip lifting off a little): its spine
+        # follows the body's radius at each x, so no part of it is inside the berry
+        x = L / 2 - 0.0005 - 0.011 * s[:, 0]
+        r = np.interp(x + L / 2, prof[:, 1], prof[:, 0]) + 0.0009 + 0.0015 * s[:, 0] ** 2
+        spine = np.stack([x, np.zeros_like(x), np.full_like(x, R)], 1) + r[:, None] * u[None, :]
+        wdt = 0.0034 * (1 - s[:, 0]) ** 0.9 * np.clip(s[:, 0] * 5 + 0.3, 0, 1)  # pointed, widest near its base
         side = np.cross(u, [1.0, 0, 0])
         verts = np.concatenate([spine + side * wdt[:, None], spine - side * wdt[:, None]])
         n6 = len(s)

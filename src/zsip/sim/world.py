@@ -41,6 +41,7 @@ process and copied for each build.
 from __future__ import annotations
 
 import functools
+import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -534,6 +535,10 @@ class _SharedContextView(mujoco.Renderer):
         pass
 
 
+#: the worlds of this process that have rendered a detail frame and are not closed (see World._detail)
+_RENDERING: weakref.WeakSet = weakref.WeakSet()
+
+
 class World:
     """A compiled scene: physics, kinematic set-up, and rendering of cam1 and cam2.
 
@@ -553,6 +558,7 @@ class World:
         self._renderer: mujoco.Renderer | None = None
         self._detail_renderers: dict[int, mujoco.Renderer] = {}
         self._detail_depth = 0  # renders at a detail scale under way (the offscreen buffer is grown for them)
+        self._grown: tuple[int, int] | None = None  # the size the shared offscreen buffer was grown to, if it is
         self._index_labels()
         self._index_shadows()
         self._arm_qadr = np.array([self.model.jnt_qposadr[self.model.joint(j).id] for j in ARM_JOINTS])
@@ -730,20 +736,32 @@ class World:
 
     @contextmanager
     def _detail(self, scale: int) -> Iterator[mujoco.Renderer]:
-        """The renderer of ``scale``; a view grows the shared offscreen buffer to its size while the block runs."""
+        """The renderer of ``scale``; a view grows the shared offscreen buffer to its size while the block runs.
+
+        A world alone in its process (``zsip run``, one episode per worker)
+        keeps the grown buffer for its next detail frame: growing and
+        shrinking a 1920 x 1440 multisampled buffer costs about 80 ms a frame
+        on Mesa's CPU rasteriser, keeping it about 80 MB. Where several worlds
+        render in one process (episodes in flight) each gives the memory back
+        after its frame.
+        """
         r = self._renderer_at(scale)
         if not isinstance(r, _SharedContextView):
             yield r
             return
-        if self._detail_depth == 0:
+        if self._detail_depth == 0 and self._grown != (r.width, r.height):
             r.resize_buffer(r.width, r.height)
+            self._grown = (r.width, r.height)
         self._detail_depth += 1
+        _RENDERING.add(self)
         try:
             yield r
         finally:
             self._detail_depth -= 1
-            if self._detail_depth == 0:
+            if self._detail_depth == 0 and len(_RENDERING) > 1:
+                # other worlds render in this process (episodes in flight): give the memory back
                 r.resize_buffer(self.config.width, self.config.height)
+                self._grown = None
 
     def _index_shadows(self) -> None:
         """Each contact-shadow geom's object: (body id, footprint centre in the body frame, shift away from the
@@ -930,6 +948,8 @@ class World:
             mujoco.mj_copyData(self.data, self.model, keep)
 
     def close(self) -> None:
+        _RENDERING.discard(self)
+        self._grown = None
         for r in [*self._detail_renderers.values(), self._renderer]:  # views first: they share the context
             if r is not None:
                 r.close()

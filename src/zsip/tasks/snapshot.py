@@ -37,10 +37,12 @@ def seg_colour(frame: Frame) -> np.ndarray:
     return palette[frame.seg]
 
 
-def contact_sheet(world, tile=(320, 240), columns: int = 4) -> np.ndarray:
+def contact_sheet(world, tile=(320, 240), columns: int = 2, azimuths=(25.0, 205.0)) -> np.ndarray:
     """Every object of the scene alone on the table, zoomed in (:meth:`World.render_alone`), one captioned
-    tile each (its name and the phrase it is named by): how a person checks that each object looks like
-    what it is (``objects.png`` of ``zsip render``)."""
+    card each (its name and the phrase it is named by): how a person checks that each object looks like
+    what it is (``objects.png`` of ``zsip render``). A card shows the object from two sides (``azimuths``),
+    so what makes it recognisable (a cup's handle, a strawberry's calyx, a book's spine) is in one of them
+    whichever way the seed turned it."""
     from PIL import ImageDraw, ImageFont
 
     tiles = []
@@ -48,14 +50,15 @@ def contact_sheet(world, tile=(320, 240), columns: int = 4) -> np.ndarray:
     for name, spec in world.objects.items():
         if spec.static and spec.height < 0.002 and not any(p.label for p in spec.parts):
             continue
-        img = Image.fromarray(world.render_alone(name)).resize(tile, Image.LANCZOS)
-        card = Image.new("RGB", (tile[0], tile[1] + 24), (250, 250, 250))
-        card.paste(img, (0, 0))
+        card = Image.new("RGB", (tile[0] * len(azimuths), tile[1] + 24), (250, 250, 250))
+        for k, az in enumerate(azimuths):
+            img = Image.fromarray(world.render_alone(name, azimuth_deg=az)).resize(tile, Image.LANCZOS)
+            card.paste(img, (k * tile[0], 0))
         d = ImageDraw.Draw(card)
         d.text((6, tile[1] + 4), f"{name}: {spec.description.split(',')[0]}", fill=(20, 20, 20), font=font)
         tiles.append(np.asarray(card))
     if not tiles:
-        return np.full((tile[1] + 24, tile[0], 3), 250, np.uint8)
+        return np.full((tile[1] + 24, tile[0] * len(azimuths), 3), 250, np.uint8)
     blank = np.full_like(tiles[0], 250)
     rows = [tiles[i:i + columns] + [blank] * (columns - len(tiles[i:i + columns])) for i in range(0, len(tiles), columns)]
     return np.concatenate([np.concatenate(r, 1) for r in rows], 0)
