@@ -339,7 +339,8 @@ def _try(cloud: _Cloud, mask, normals, frame: Frame, c_xy, yaw: float):
         width = hi - lo
         if width > MAX_OPENING_M - 2 * WIDTH_MARGIN_M:
             return None, (f"too wide: {100 * width:.1f} cm across the fingers (the gripper opens "
-                          f"{100 * MAX_OPENING_M:.0f} cm)")
+                          f"{100 * MAX_OPENING_M:.0f} cm and needs {100 * WIDTH_MARGIN_M:.1f} cm of room on each "
+                          f"side: at most {100 * (MAX_OPENING_M - 2 * WIDTH_MARGIN_M):.1f} cm)")
         extent = float(np.ptp(t[wall, 1]))
         need = min(MIN_CONTACT_M, 0.6 * extent)
         if min(_contact_m(t[wall], -1.0, lo), _contact_m(t[wall], 1.0, hi)) < need:

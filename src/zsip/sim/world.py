@@ -446,7 +446,7 @@ def _add_room(spec: mujoco.MjSpec, config: WorldConfig, look: Look | None = None
 #: 3 cm tall); each darkens what is under it by :data:`SHADOW_ALPHA`, so the middle is about 16 % darker
 #: than the table and the rim 8 %. The layers are flat ellipses through the footprint's corners' reach (no
 #: corners), one mesh per object: one translucent draw a frame (on a CPU each costs its pixels' blending)
-SHADOW_LAYERS = (0.010, 0.004)
+SHADOW_LAYERS = (0.007, 0.0025)  # how far each layer reaches beyond the footprint (m, for a 3 cm tall thing)
 SHADOW_ALPHA = 0.085
 
 
@@ -465,12 +465,16 @@ def _add_contact_shadows(spec: mujoco.MjSpec, placed: list[Placed]) -> None:
         solid = [q for q in obj.parts if q.collide]
         round_ = max(solid, key=lambda q: float(np.prod(q.size))).shape in ("cylinder", "ellipsoid", "sphere")
         scale = float(np.clip(obj.height / 0.03, 0.6, 1.6))
-        reach = half * (1.0 if round_ else 1.2)
-        a = np.linspace(0, 2 * np.pi, 28, endpoint=False)
+        # the shadow keeps the footprint's shape: an ellipse under a round thing, a rounded rectangle (a
+        # superellipse) under a box, so a square thing does not sit on an oval mat
+        power = 1.0 if round_ else 2.0 / 5.0
+        a = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+        c, s_ = np.cos(a), np.sin(a)
+        cx, sy = np.sign(c) * np.abs(c) ** power, np.sign(s_) * np.abs(s_) ** power
         layers = []
         for k, grow in enumerate(SHADOW_LAYERS):
             g = grow * scale
-            ring = np.stack([(reach[0] + g) * np.cos(a), (reach[1] + g) * np.sin(a), np.full(len(a), 0.0002 * k)], 1)
+            ring = np.stack([(half[0] + g) * cx, (half[1] + g) * sy, np.full(len(a), 0.0002 * k)], 1)
             layers.append(meshes.disc(ring))
         name = f"shadow/{obj.name}/0"
         geom = spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, pos=[0.0, 0.0, -1.0],
