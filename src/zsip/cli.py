@@ -12,6 +12,11 @@ from zsip.errors import ZsipError
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Zero-Shot Interactive Perception on a simulated Franka Panda.")
 
+#: every registered method, for the help texts (kept here so that --help needs no import of the baselines;
+#: tests/baselines/test_methods.py checks it names every method registered)
+METHOD_NAMES = ("zsip, zsip-observe, zsip-push, zsip-grasp, zsip-incontext, zsip-raig, moka, moka-zero-shot, pivot, "
+                "pivot-active, pivot-all, passive, expert")
+
 
 def _echo_written(headline: str, paths: list[Path]) -> None:
     """Say what a command wrote: the headline, then one indented line per file."""
@@ -109,7 +114,7 @@ def _segmenter_for(src):
 def run_cmd(
     task: str = typer.Argument(..., help="task id, e.g. task1 (see `zsip tasks`)"),
     out: Path = typer.Option(..., "--out", help="episode folder: episode.json, images/, report.html, cam1.gif"),
-    method: str = typer.Option("zsip", "--method", help="zsip, zsip-observe, zsip-push, zsip-grasp, passive, expert"),
+    method: str = typer.Option("zsip", "--method", help=METHOD_NAMES),
     vlm: str = typer.Option("oracle", "--vlm", help="oracle, openai:MODEL, openai-compatible:MODEL@URL, "
                             "anthropic:MODEL, gemini:MODEL, hf:PATH, replay:FILE, files:DIR (a reader answers "
                             "request folders), human or human:PORT (a person answers on a local page)"),
@@ -184,8 +189,7 @@ def judge_cmd(
 def bench_cmd(
     out: Path = typer.Option(..., "--out", help="sweep folder: results.jsonl, summary.md/.csv, plots, episodes/"),
     tasks: str = typer.Option("all", "--tasks", help="comma-separated task ids, or all"),
-    methods: str = typer.Option("zsip", "--methods", help="comma-separated: zsip, zsip-observe, zsip-push, "
-                                "zsip-grasp, passive, expert"),
+    methods: str = typer.Option("zsip", "--methods", help=f"comma-separated: {METHOD_NAMES}"),
     vlm: str = typer.Option("oracle", "--vlm", help="comma-separated VLM strings (files:DIR and human: the human "
                             "baseline; human runs one episode at a time)"),
     trials: int = typer.Option(10, "--trials", help="seeds per task and method"),
@@ -215,6 +219,7 @@ def bench_cmd(
 ) -> None:
     """Sweep tasks x methods x VLMs x trials; results appended as episodes end, a rerun resumes."""
     import os
+    import threading
 
     from tqdm import tqdm
 
@@ -232,18 +237,36 @@ def bench_cmd(
                       oracle_jitter=oracle_jitter, rpm=rpm, tpm=tpm)
     bar = None
     monitor = SweepMonitor()  # in flight, calls/min, tokens/min, rate-limit waits, cache hits, SR, cost
+    shown = threading.Lock()
+    last = [""]
+    stop = threading.Event()
 
-    def progress(row, done, total):
+    def show(row=None) -> None:
+        """The bar, once the sweep knows its size; refreshed as episodes end and every 2 s between
+        (a slow model's first episode ends minutes in: the bar shows the episodes in flight before that)."""
         nonlocal bar
-        if bar is None:
-            bar = tqdm(total=total, initial=done - 1, unit="episode", dynamic_ncols=True)
-        bar.update(1)
-        bar.set_postfix_str(f"{monitor.postfix()} | {row['task']} {row['method']} "
-                            f"{'ok' if row.get('success') else row.get('status')}")
+        with shown:
+            if bar is None:
+                if not monitor.total or (row is None and monitor.total == monitor.resumed):
+                    return
+                bar = tqdm(total=monitor.total, initial=monitor.resumed, unit="episode", dynamic_ncols=True)
+            if row is not None:
+                bar.update(1)
+                last[0] = f" | {row['task']} {row['method']} {'ok' if row.get('success') else row.get('status')}"
+            bar.set_postfix_str(monitor.postfix() + last[0])
 
-    rows = run_bench(cfg, out, progress, monitor)
-    if bar is not None:
-        bar.close()
+    def tick() -> None:
+        while not stop.wait(2.0):
+            show()
+
+    threading.Thread(target=tick, name="zsip-progress", daemon=True).start()
+    try:
+        rows = run_bench(cfg, out, lambda row, done, total: show(row), monitor)
+    finally:
+        stop.set()
+        with shown:
+            if bar is not None:
+                bar.close()
     written = write_summary(rows, out)
     typer.echo(f"{len(rows)} episodes in {out / 'results.jsonl'}")
     typer.echo((out / "summary.md").read_text())

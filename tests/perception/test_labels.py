@@ -27,18 +27,21 @@ def renders():
     return out
 
 
-def arrows(mask, n=8, tight=False, seed=0):
-    """PIVOT-like arrows round the target: spread all round it, or a tight bundle (a late round)."""
-    rng = np.random.default_rng(seed)
+def arrows(frame, mask, n=8, seed=0):
+    """PIVOT's first-round arrows round the target (its sampler keeps their numbered circles apart)."""
+    ys, xs = np.nonzero(mask)
+    first = pivot.AroundTarget(np.array([xs.mean(), ys.mean()]), 60.0, 110.0)
+    return pivot.sample(np.random.default_rng(seed), first, n, frame.rgb.shape, 24.0)
+
+
+def bunched(mask, n=8):
+    """Keypoints bunched within a few pixels of each other: too close for every label to sit beside its own."""
+    from zsip.perception.keypoints import Keypoint
+
     ys, xs = np.nonzero(mask)
     c = np.array([xs.mean(), ys.mean()])
-    if tight:
-        mean = np.concatenate([c + [0, 40], c + [0, -60]])
-        return pivot.sample(rng, mean, np.eye(4) * 36.0, n)
-    ang = rng.uniform(0, 2 * np.pi) + np.arange(n) * 2 * np.pi / n
-    u = np.column_stack([np.cos(ang), np.sin(ang)])
-    s = c - 60 * u
-    return np.hstack([s, s + 110 * u])
+    return [Keypoint(i + 1, tuple(c + 6 * np.array([np.cos(a), np.sin(a)])), "boundary")
+            for i, a in enumerate(np.linspace(0, 2 * np.pi, n, endpoint=False))]
 
 
 def every_overlay(frame, mask):
@@ -50,12 +53,13 @@ def every_overlay(frame, mask):
         except ValueError:
             continue
         yield mode, image, mask if mode == "grid" else None, None
-    yield "moka", moka.mark(frame.rgb, mask).image, mask, 30
-    yield "pivot arrows", pivot.draw_candidates(frame.rgb, arrows(mask), mask), mask, 8
-    yield "pivot bundle", pivot.draw_candidates(frame.rgb, arrows(mask, tight=True), mask), mask, 8
+    yield "moka", moka.mark(frame.rgb, mask, grasped=True).image, mask, 31
+    # PIVOT's numbered circles lie over the target as the original's do: no outline to keep clear of
+    yield "pivot arrows", pivot.draw_candidates(frame.rgb, arrows(frame, mask)), None, 8
     ys, xs = np.nonzero(mask)
-    pts = np.column_stack([xs, ys])[np.random.default_rng(1).choice(len(xs), 8, replace=False)].astype(float)
-    yield "pivot points", pivot.draw_candidates(frame.rgb, pts, mask), mask, 8
+    first = pivot.Gaussian(np.array([xs.mean(), ys.mean()]), np.full(2, 40.0))
+    pts = pivot.sample(np.random.default_rng(1), first, 8, frame.rgb.shape, 24.0)
+    yield "pivot points", pivot.draw_candidates(frame.rgb, pts), None, 8
 
 
 def test_no_label_overlaps_a_label_a_mark_or_the_outline(renders):
@@ -74,12 +78,12 @@ def test_no_label_overlaps_a_label_a_mark_or_the_outline(renders):
             for lb in labels:
                 x0, y0, x1, y1 = lb.box_px
                 assert 0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h, (tid, name, lb)
-    assert {"push", "grasp", "grid", "cube", "moka", "pivot arrows", "pivot bundle", "pivot points"} <= seen
+    assert {"push", "grasp", "grid", "cube", "moka", "pivot arrows", "pivot points"} <= seen
 
 
 def test_a_moved_label_keeps_a_leader_and_a_near_one_needs_none(renders):
     _, frame, mask = renders[2]
-    image = pivot.draw_candidates(frame.rgb, arrows(mask, tight=True), mask)
+    image = overlay.draw_keypoints(frame.rgb, bunched(mask), mask)
     labels = labels_of(image)
     cap = cap_px(image.shape[0])
     moved = 0
@@ -90,7 +94,7 @@ def test_a_moved_label_keeps_a_leader_and_a_near_one_needs_none(renders):
         if gap > 2.5 * cap:
             assert lb.leader, lb
             moved += 1
-    assert moved >= 1  # the bundle's heads are too close for every number to sit beside its own
+    assert moved >= 1  # the bunched keypoints are too close for every label to sit beside its own
     # the leader is drawn: pixels just outside the box towards the mark changed
     lb = next(lb for lb in labels if lb.leader)
     x0, y0, x1, y1 = lb.box_px

@@ -7,16 +7,24 @@
 ``zsip-grasp``     grasps only: pick-and-place and lifting to cam2
 ``zsip-incontext`` two annotated worked examples with instructions before the query
 ``zsip-raig``      retrieved in-context examples (expert demonstrations on held-out seeds)
-``moka``           MOKA-style: image-anchored lettered tiles, keypoints, pre/post-contact tiles, no memory
-``pivot``          PIVOT-style: Gaussian-sampled numbered arrows / points, best three, refit, three rounds
-``pivot-active``   the same with camera moves
+``moka``           MOKA-style: image-anchored tiles a1-e5, keypoints P/Q, pre -> contact -> post pushes,
+                   one in-context example per question, no memory
+``moka-zero-shot`` the same without the in-context examples
+``pivot``          PIVOT-style: 25 then 10 numbered circles, best three, per-axis refit, three rounds and a
+                   final pick; push, grasp, lift (the paper's "PIVOT w interact perception")
+``pivot-active``   the same with camera moves only (the paper's "PIVOT w active perception")
+``pivot-all``      the same with push, grasp, lift and camera moves (not in the paper)
 ``passive``        passive perception: one look from home, answer at once, no action
 ``expert``         no VLM: the task's annotation executed by the robot (the upper bound)
 =================  ==============================================================
+
+Where the baselines differ from their originals and from the paper's
+adaptation, and which way each difference leans: ``DEVIATIONS.md`` here.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -31,7 +39,9 @@ class Method:
 
     ``policy`` builds the method's policy ``(vlm, segmenter, config)``; None is
     ZS-IP's. ``examples(scene, vlm)`` gives in-context examples (texts and RGB
-    images) put before the query; None gives none.
+    images) put before the query; None gives none. ``policy_examples(scene)``
+    gives the policy's own (MOKA's: ``kind -> [(image, response)]``), passed to
+    it as ``examples=``.
     """
 
     name: str
@@ -42,12 +52,16 @@ class Method:
     use_memory: bool = True
     policy: Callable | None = None
     examples: Callable | None = None
+    policy_examples: Callable | None = None
     extra: dict = field(default_factory=dict)
 
     def agent_config(self, max_steps: int, scene=None, vlm=None) -> AgentConfig:
         """The loop's configuration for one episode (the episode's seed seeds the method's own sampling)."""
+        make = self.policy
+        if self.policy_examples is not None and scene is not None:
+            make = functools.partial(self.policy, examples=self.policy_examples(scene))
         return AgentConfig(max_steps=self.max_steps or max_steps, actions=self.actions, use_memory=self.use_memory,
-                           make_policy=self.policy, policy=PolicyConfig(seed=scene.seed if scene is not None else 0),
+                           make_policy=make, policy=PolicyConfig(seed=scene.seed if scene is not None else 0),
                            examples=self.examples(scene, vlm) if self.examples else [])
 
 

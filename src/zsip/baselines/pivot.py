@@ -1,151 +1,242 @@
 """PIVOT: iterative visual prompting (Nasiriany et al. 2024) as a baseline policy of the ZS-IP loop.
 
-For the action kind the analyser chose, ``N`` candidates are sampled from a
-Gaussian in the image, drawn numbered (1..N) on it, and the VLM picks the best
-three ("- Best: 3, 7, 1"); the Gaussian is refitted to the chosen three (their
-mean and covariance, with a floor on the spread) and the round repeats, three
-times in all. The answer is the mean of the last chosen three.
+It follows the authors' demo (``vip.py``, ``vip_runner.py``): for the action
+kind the analyser chose, candidates are drawn from a Gaussian in the image,
+each shown as a numbered white circle, and the VLM names the best three
+(``{"points": [...]}``); a normal is fitted to them axis by axis and the
+round repeats, three rounds in all, then one more question shows only the
+last three and asks for the single best, which is executed.
 
-* push — arrows (start pixel -> end pixel, a 4-D Gaussian) around the
-  target's mask centroid, first in random directions and lengths; both ends
-  are cast onto the plane at :func:`~zsip.agent.policy.push_height`.
-* grasp — points on the target (snapped onto its mask), then a second PIVOT
-  run for the place: points on the table.
-* lift — points on the target.
-* observe (``pivot-active``) — points on the table image the camera should
-  look from: the camera goes 0.35 m above the chosen table point and looks at
-  the target's 3-D centre (:func:`~zsip.sim.poses.look_at_pose`).
+* **Schedule**: 25 candidates in the first round, 10 in each later one.
+* **Sampling**: a candidate whose circle lies within 3 radii of the image's
+  edge, or within 2.25 radii of a circle already taken, is drawn again, its
+  spread growing 10 % a try; after :attr:`PivotConfig.max_tries` it is kept,
+  moved inside the image. The circles' radius is 5 % of the image's shorter
+  side (24 px at 640 x 480), the label its number from 0.
+* **Refit**: per axis, the chosen candidates' mean and standard deviation
+  (maximum likelihood), the deviation at least :data:`MIN_STD_PX` (the
+  original's ``min_scale`` of 30 action units at 1.25 px a unit); one chosen
+  candidate: that one with the least spread; none (a reply that could not be
+  read after the re-asks): back to the first distribution (a restart).
+* **Final pick**: the last round's chosen candidates alone, their numbers
+  kept, and the question for the one best; that candidate is the action.
 
-Free table (issue 18): an arrow whose tail (where the fingers come down) lies
-on another object is moved, whole, so that its tail lies on the nearest free
-table; a place candidate on another object is moved to the nearest free table
-(:func:`zsip.perception.obstacles.nearest_free`, 1 cm from any obstacle).
-Other objects are :func:`zsip.perception.obstacles.obstacle_mask` from depth
-above the table, the target left out (``PlanStep.obstacles(..., listed=False)``:
-depth only, so that an open box's floor stays a place to put things) — what
-every method gets, never the simulator's segmentation. Sampling and prompts
-are otherwise PIVOT's.
+Per action kind (all pixels of cam1):
 
-Only the numbers offered are accepted (a number not offered is re-asked).
-Each round is a typed :class:`~zsip.agent.questions.PivotQuestion` whose
-candidates carry their world meaning (a 3-D push, grasp, place or camera
-point). The candidates are drawn with a generator seeded by
-``PolicyConfig.seed`` (the episode's seed), so an episode is reproducible.
+* push — arrows (tail pixel -> head pixel, 4-D): first all round the target's
+  mask centroid, in random directions and lengths; both ends are cast onto
+  the plane at :func:`~zsip.perception.to3d.push_height`; the circle sits at
+  the head.
+* grasp — points around the target (a Gaussian on its centroid, its spread
+  the mask's); each means the grasp at the nearest point of the mask; then a
+  second PIVOT run for the place: points on the table.
+* lift — points around the target, as for the grasp.
+* observe (``pivot-active``) — points on the table: the camera goes
+  :data:`CAMERA_HEIGHT_M` above the chosen one and looks at the target's
+  3-D centre (:func:`~zsip.sim.poses.look_at_pose`).
+
+Free table (issue 18): an arrow whose tail lies on another object is moved,
+whole, so that its tail lies on the nearest free table; a place candidate on
+another object is moved to the nearest free table (1 cm from any obstacle,
+:func:`zsip.perception.obstacles.nearest_free`, from depth above the table).
+
+Where this differs from the original and from the paper's adaptation, and
+which way each difference leans: ``src/zsip/baselines/DEVIATIONS.md``.
+Each round is a typed :class:`~zsip.agent.questions.PivotQuestion` (the
+final pick a :class:`~zsip.agent.questions.PivotPickQuestion`) whose
+candidates carry their world meaning. Candidates are drawn with the
+policy's generator, seeded by the episode's seed.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from zsip.agent.policy import ActionHandler, PlannedAction, PlanStep, Policy, PolicyError, picture_index
-from zsip.agent.questions import Option, Picture, PivotQuestion
+from zsip.agent.policy import ActionHandler, PlannedAction, PlanStep, Policy, PolicyError
+from zsip.agent.questions import Option, Picture, PivotPickQuestion, PivotQuestion
 from zsip.agent.questions.zsip import GraspAt
 from zsip.baselines.methods import Method, register_method
 from zsip.perception.geometry import mask_depth, metres_to_pixels, point_on_object, point_on_plane
 from zsip.perception.obstacles import free_radius_px, nearest_free
-from zsip.perception.overlay import Canvas, PlateStyle
+from zsip.perception.overlay import draw_numbered_circles
 from zsip.perception.to3d import grasp_to_3d, object_top, push_height, surface_point
 from zsip.sim.poses import look_at_pose
 from zsip.types import Lift, MoveCamera, PickPlace, Push
+from zsip.vlm.errors import VLMParseError
 
-MARKER = "iterative visual prompting"
+MARKER = "numbered circles"  # a phrase of every PIVOT prompt (tests and readers find the prompts by it)
 CAMERA_HEIGHT_M = 0.35
+PX_PER_UNIT = 250 / (2 * 100)  # the demo's action_to_coord over twice its action scale: 1.25 px a unit
+MIN_STD_PX = 30 * PX_PER_UNIT  # the demo's min_scale, 30 units: 37.5 px
+PRIOR_STD_PX = 100 * PX_PER_UNIT  # the demo's first scale, 100 units: 125 px (the place and camera stages)
+PIVOT_COLOURS = ((255, 220, 0), (0, 200, 255), (255, 90, 200), (120, 240, 60), (255, 140, 0), (175, 125, 255),
+                 (0, 225, 170), (255, 70, 70), (90, 150, 255), (255, 255, 255))
 
-_GOALS = {
-    "push": ("Each numbered arrow is a straight push of the target object: the robot's closed fingers start "
-             "at the arrow's tail (a small ring) and move to its head, just below the object's top. Each arrow has "
-             "its own colour, and its number is written beyond its head on a plate edged in that colour."),
-    "grasp": "Each numbered circle is a point where the robot could grasp the target object from above.",
-    "lift": ("Each numbered circle is a point where the robot could grasp the target object from above, to lift it "
-             "and show its underside to a second camera."),
-    "place": "Each numbered circle is a point on the table where the grasped target object could be put down.",
-    "observe": (f"Each numbered circle is a point on the table; the robot's wrist camera would move "
-                f"{CAMERA_HEIGHT_M:.2f} m above it and look at the target object from there."),
-}
+SYSTEM = """INSTRUCTIONS:
+You are tasked to locate {what} in the given annotated image according to a description.
+The image is annotated with {marks}.
+Choose the top {k} circles that best match what the description describes: the ones that overlap it most \
+or are closest to it in the image. You are a five-time world champion in this game.
+Give a one sentence analysis of why you chose those circles.
+Provide your answer at the end in a valid JSON of this format:
 
-SYSTEM = """You are the action module of a robot that answers questions about a table scene by interacting with it.
-We use iterative visual prompting: candidate actions are drawn on the image, numbered 1 to {n}, and you choose the \
-best of them; the candidates are then refined around your choice and shown again.
-{goal}
-Choose the {k} candidates that best help reveal what the question asks, best first, using only the numbers drawn \
-({options}).
-Reply in exactly this format:
-- Thought: <one sentence>
-- Best: <number>, <number>, <number>"""
+{{"points": []}}
+
+Use only the numbers drawn on the circles ({options})."""
+
+_WHAT = {"push": "the best straight push of an object", "grasp": "a point to grasp an object at",
+         "lift": "a point to grasp an object at", "place": "a point on the table",
+         "observe": "a point on the table"}
+_MARKS = {"push": "numbered circles, each at the head of an arrow that starts at a small ring",
+          "grasp": "numbered circles", "lift": "numbered circles", "place": "numbered circles",
+          "observe": "numbered circles"}
+
+
+def description(stage: str, target: str | None, query: str) -> str:
+    """The DESCRIPTION of the demo's prompt for ``stage``: what the best candidate is, in the task's words."""
+    thing = f"the {target}" if target else "the object"
+    why = f'so that the question "{query}" can be answered'
+    return {
+        "push": (f"the arrow along which the robot should push {thing}: its closed fingers come down at the "
+                 f"arrow's tail (the small ring) and slide straight to the circle at its head, just below the top "
+                 f"of {thing}, moving {thing} out of the way {why}"),
+        "grasp": f"the point on {thing} where the robot should grasp it from above, to pick it up and put it "
+                 f"down elsewhere {why}",
+        "lift": f"the point on {thing} where the robot should grasp it from above, to lift it and hold its "
+                f"underside up to a second camera {why}",
+        "place": f"the point on the table where the robot should put {thing} down, out of the way, {why}",
+        "observe": f"the point on the table above which the robot's wrist camera should move "
+                   f"({CAMERA_HEIGHT_M:.2f} m up), looking at {thing}, {why}",
+    }[stage]
 
 
 @dataclass
 class PivotConfig:
-    samples: int = 8
-    iterations: int = 3
-    keep: int = 3
-    floor_px: float = 6.0  # the least standard deviation (pixels) of a refitted Gaussian, on every axis
+    first: int = 25  # candidates in the first round (the demo's n_samples_init)
+    later: int = 10  # in every later round (n_samples_opt)
+    iterations: int = 3  # rounds before the final pick (n_iters)
+    keep: int = 3  # the best asked for in a round (top_n)
+    min_std_px: float = MIN_STD_PX
+    radius_fraction: float = 0.05  # circle radius over the image's shorter side (radius_per_pixel)
+    max_tries: int = 1000  # redraws of a candidate that overlaps another or leaves the image (the demo's max_itrs)
 
 
 @dataclass
 class PivotRun:
-    """The result of one PIVOT run over iterations: the answer and the Gaussians fitted along the way."""
+    """One PIVOT run: the executed candidate and what led to it (rounds, replies, restarts)."""
 
-    answer: np.ndarray
-    means: list[np.ndarray] = field(default_factory=list)
-    covs: list[np.ndarray] = field(default_factory=list)
+    answer: np.ndarray | None = None
     images: list[np.ndarray] = field(default_factory=list)
     replies: list[str] = field(default_factory=list)
     reasks: int = 0
-    chosen: list[list[int]] = field(default_factory=list)
+    chosen: list[list[int]] = field(default_factory=list)  # per round, the indices chosen ([] after a restart)
+    picked: int | None = None  # the final pick's index among the last round's candidates
     questions: list = field(default_factory=list)
     images_sent: int = 0
+    restarts: int = 0
+    fallback: bool = False  # the final pick could not be read: the first of the last round's choice was taken
 
 
-# ------------------------------------------------------------------ the Gaussian
-def refit(chosen: np.ndarray, floor: float) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and covariance of the chosen candidates, each axis's variance at least ``floor``**2."""
+# ------------------------------------------------------------------ distributions
+@dataclass
+class Gaussian:
+    """Independent normals, one per axis (the demo's ``loc`` and ``scale``), in pixels."""
+
+    mean: np.ndarray
+    std: np.ndarray
+
+    def draw(self, rng: np.random.Generator, grow: float = 1.0) -> np.ndarray:
+        return rng.normal(self.mean, self.std * grow)
+
+    def max_grow(self, shape) -> float:
+        """How far redraws may widen it: to half the image's larger side (the demo clips its actions to a box
+        about that size, so wider draws only land off the image)."""
+        return max(1.0, max(shape[:2]) / 2 / max(float(np.min(self.std)), 1e-6))
+
+
+@dataclass
+class AroundTarget:
+    """Push arrows all round the target: a random direction, the tail ``reach`` (x 0.8-1.3) before the centroid,
+    ``length`` (x 0.7-1.4, the upper end growing with ``grow``) long."""
+
+    centroid: np.ndarray
+    reach: float
+    length: float
+
+    def draw(self, rng: np.random.Generator, grow: float = 1.0) -> np.ndarray:
+        a = rng.uniform(0, 2 * np.pi)
+        u = np.array([np.cos(a), np.sin(a)])
+        tail = self.centroid - self.reach * rng.uniform(0.8, 1.3) * u
+        return np.concatenate([tail, tail + self.length * rng.uniform(0.7, 1.4 * grow) * u])
+
+    def max_grow(self, shape) -> float:
+        return 2.0
+
+
+def fit(chosen: np.ndarray, first, min_std: float):
+    """The demo's refit: per axis mean and deviation (floored); one chosen: it, at the floor; none: ``first``."""
     x = np.atleast_2d(np.asarray(chosen, float))
-    mean = x.mean(axis=0)
-    cov = np.cov(x, rowvar=False, bias=True) if len(x) > 1 else np.zeros((x.shape[1], x.shape[1]))
-    cov = np.atleast_2d(cov) + np.eye(x.shape[1]) * floor ** 2
-    return mean, cov
+    if x.size == 0:
+        return first
+    if len(x) == 1:
+        return Gaussian(x[0].copy(), np.full(x.shape[1], float(min_std)))
+    return Gaussian(x.mean(axis=0), np.maximum(x.std(axis=0), min_std))
 
 
-def sample(rng: np.random.Generator, mean: np.ndarray, cov: np.ndarray, n: int) -> np.ndarray:
-    return rng.multivariate_normal(mean, cov, size=n, method="eigh")
+def circle_of(c: np.ndarray) -> np.ndarray:
+    """Where a candidate's numbered circle is drawn: a point's own pixel, an arrow's head."""
+    return np.asarray(c[-2:], float)
 
 
-# ------------------------------------------------------------------ drawing
-PIVOT_COLOURS = ((255, 220, 0), (0, 200, 255), (255, 90, 200), (120, 240, 60), (255, 140, 0), (175, 125, 255),
-                 (0, 225, 170), (255, 70, 70), (90, 150, 255), (255, 255, 255))
+def sample(rng: np.random.Generator, dist, n: int, shape, radius: float, max_tries: int = 1000,
+           postprocess: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+    """``n`` candidates from ``dist``, redrawn while their circles overlap or leave the image (the demo's rule).
 
-
-def draw_candidates(rgb: np.ndarray, pixels: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
-    """Numbered arrows (N x 4) or circles (N x 2) on the image.
-
-    Each arrow has its own colour (tail ring, shaft, head, and its number's
-    plate border), its number beyond its head; circles are magenta dots with
-    the number beside. Labels are placed by :class:`~zsip.perception.overlay.Canvas`.
+    A circle is valid 3 radii inside the image's edge and 2.25 radii from every circle taken before it; an
+    arrow's tail must lie in the image too. A rejected candidate is drawn again with its spread 10 % wider (up
+    to ``dist.max_grow``), up to ``max_tries`` times; then it is kept, moved 2 radii inside the edge.
+    ``postprocess`` (N x D -> N x D) moves candidates first (onto free table): the circle is checked where it
+    will be drawn, and a kept one is moved again after it was moved inside.
     """
-    cv = Canvas(rgb, mask)
-    pixels = np.asarray(pixels, float)
-    if pixels.ndim != 2 or pixels.shape[1] not in (2, 4):
-        raise ValueError(f"candidates must be N x 4 (arrows) or N x 2 (points), got shape {pixels.shape}")
-    if pixels.shape[1] == 4:
-        colours = [PIVOT_COLOURS[i % len(PIVOT_COLOURS)] for i in range(len(pixels))]
-        heads = [cv.arrow(p[:2], p[2:], c, c) for p, c in zip(pixels, colours)]
-        for p, c in zip(pixels, colours):
-            cv.ring(p[:2], cv.px(3.5), c, max(1, round(2 * cv.unit)))
-        for i, (p, c, head) in enumerate(zip(pixels, colours, heads)):
-            u = p[2:] - p[:2]
-            cv.label(str(i + 1), p[2:], PlateStyle((255, 255, 255), (0, 0, 0), c, 3), "pivot_arrow",
-                     mark_r=cv.px(4.0), mark_box=head, prefer=u if np.hypot(*u) > 1e-6 else None)
-    else:
-        boxes = [cv.dot(p, cv.px(5.0), (255, 40, 200)) for p in pixels]
-        for i, (p, box) in enumerate(zip(pixels, boxes)):
-            cv.label(str(i + 1), p, "pivot", "pivot_point", mark_r=(box[2] - box[0]) / 2, mark_box=box)
-    return cv.finish()
+    h, w = shape[:2]
+    lo, hi = 3 * radius, np.array([w - 1 - 3 * radius, h - 1 - 3 * radius])
+    taken: list[np.ndarray] = []
+    out: list[np.ndarray | None] = [None] * n
+    grow = np.ones(n)
+    todo = list(range(n))
+    for _ in range(max_tries + 1):
+        if not todo:
+            break
+        batch = np.array([dist.draw(rng, g) for g in grow[todo]])
+        if postprocess is not None:
+            batch = postprocess(batch)
+        left = []
+        for i, c in zip(todo, batch):
+            p = circle_of(c)
+            inside = bool((p >= lo).all() and (p <= hi).all())
+            if len(c) == 4:
+                inside &= bool(0 <= c[0] <= w - 1 and 0 <= c[1] <= h - 1)
+            apart = all(np.hypot(*(p - q)) >= 2.25 * radius for q in taken)
+            if inside and apart:
+                out[i] = c
+                taken.append(p)
+            else:
+                out[i] = c  # the last draw, kept if no later one fits
+                left.append(i)
+        grow[left] = np.minimum(grow[left] * 1.1, dist.max_grow(shape))
+        todo = left
+    for i in todo:  # none fitted: the last draw, moved inside the image (the demo projects it to the edge)
+        c = np.array(out[i], float)
+        c[0::2] = np.clip(c[0::2], 2 * radius, w - 1 - 2 * radius)
+        c[1::2] = np.clip(c[1::2], 2 * radius, h - 1 - 2 * radius)
+        out[i] = c if postprocess is None else postprocess(c[None])[0]
+    return np.array(out, float)
 
 
-# ------------------------------------------------------------------ the handlers
+# ------------------------------------------------------------------ one run
 def _meaning(to_3d, c):
     try:
         return to_3d(c)
@@ -153,41 +244,81 @@ def _meaning(to_3d, c):
         return None
 
 
-def run_pivot(step: PlanStep, stage: str, mean, cov, to_3d, *, mask=None, label=None, postprocess=None,
-              config: PivotConfig = PivotConfig()) -> PivotRun:
-    """Iterate sample -> draw -> ask -> refit; ``to_3d(candidate)`` is each candidate's world meaning."""
-    rng = step.rng
-    mean, cov = np.asarray(mean, float), np.asarray(cov, float)
-    run = PivotRun(answer=mean, means=[mean], covs=[cov])
-    h, w = step.frame.rgb.shape[:2]
-    for _ in range(config.iterations):
-        cands = sample(rng, mean, cov, config.samples)
-        cands[:, 0::2] = np.clip(cands[:, 0::2], 2, w - 3)
-        cands[:, 1::2] = np.clip(cands[:, 1::2], 2, h - 3)
-        if postprocess is not None:
-            cands = postprocess(cands)
-        image = draw_candidates(step.frame.rgb, cands, mask)
-        content = step.content(Picture("RGB image:", step.frame.rgb), Picture("Candidates image:", image))
-        options = tuple(Option(str(i + 1), _meaning(to_3d, c), f"candidate {i + 1}", picture_index(content, image),
-                               tuple(c[2:] if len(c) == 4 else c)) for i, c in enumerate(cands))
-        system = SYSTEM.format(n=len(cands), goal=_GOALS[stage], k=config.keep,
-                               options=", ".join(o.id for o in options))
-        q = PivotQuestion(system, content, step.frame, label, stage, options, config.keep)
+def draw_candidates(rgb: np.ndarray, cands, labels=None, radius: float | None = None) -> np.ndarray:
+    """PIVOT's image: each candidate a numbered white circle (0.. by default), an arrow (N x 4) with its own
+    colour from its tail to the circle at its head; ``radius`` defaults to 5 % of the image's shorter side."""
+    cands = np.asarray(cands, float)
+    if cands.ndim != 2 or cands.shape[1] not in (2, 4):
+        raise ValueError(f"candidates must be N x 4 (arrows) or N x 2 (points), got shape {cands.shape}")
+    labels = [str(i) for i in range(len(cands))] if labels is None else [str(t) for t in labels]
+    radius = PivotConfig.radius_fraction * min(rgb.shape[:2]) if radius is None else radius
+    tails = [c[:2] for c in cands] if cands.shape[1] == 4 else None
+    colours = [PIVOT_COLOURS[int(t) % len(PIVOT_COLOURS)] for t in labels] if tails is not None else None
+    return draw_numbered_circles(rgb, [circle_of(c) for c in cands], labels, radius, tails=tails, colours=colours)
+
+
+def _question(cls, step: PlanStep, stage: str, label, cands, labels, image, to_3d, k: int):
+    content = (f"DESCRIPTION: {description(stage, step.analysis.target_object, step.query)}",
+               Picture("IMAGE:", image))
+    options = tuple(Option(t, _meaning(to_3d, c), f"candidate {t}", 0, tuple(float(v) for v in circle_of(c)))
+                    for t, c in zip(labels, cands))
+    system = SYSTEM.format(what=_WHAT[stage], marks=_MARKS[stage], k=k, options=", ".join(labels))
+    return cls(system, content, step.frame, label, stage, options, k)
+
+
+def _asked(run: PivotRun, step: PlanStep, q):
+    """Ask ``q``; None when no reply could be read after the re-asks (the replies are kept)."""
+    run.questions.append(q)
+    try:
         asked = step.ask(q)
-        idx = asked.answer
-        run.replies += asked.replies
-        run.reasks += asked.reasks
-        run.images_sent += asked.images_sent
+    except VLMParseError as exc:
+        said = list(getattr(exc, "replies", None) or [])
+        run.replies += said
+        run.reasks += max(0, len(said) - 1)
+        run.images_sent += len(q.pictures()) * len(said)
+        return None
+    run.replies += asked.replies
+    run.reasks += asked.reasks
+    run.images_sent += asked.images_sent
+    return asked.answer
+
+
+def run_pivot(step: PlanStep, stage: str, first, to_3d, *, label=None, postprocess=None,
+              config: PivotConfig | None = None) -> PivotRun:
+    """Rounds of sample -> draw -> ask for the best ``keep`` -> refit, then the final pick of one."""
+    config = config or PivotConfig()
+    rgb = step.frame.rgb
+    radius = config.radius_fraction * min(rgb.shape[:2])
+    run = PivotRun()
+    dist = first
+    cands, chosen = None, []
+    for r in range(config.iterations):
+        n = config.first if r == 0 else config.later
+        cands = sample(step.rng, dist, n, rgb.shape, radius, config.max_tries, postprocess)
+        labels = [str(i) for i in range(n)]  # the demo numbers its circles from 0
+        image = draw_candidates(rgb, cands, labels, radius)
         run.images.append(image)
-        run.chosen.append(idx)
-        run.questions.append(q)
-        mean, cov = refit(cands[idx], config.floor_px)
-        run.means.append(mean)
-        run.covs.append(cov)
-        run.answer = mean
+        idx = _asked(run, step, _question(PivotQuestion, step, stage, label, cands, labels, image, to_3d,
+                                          config.keep))
+        chosen = idx or []
+        run.chosen.append(chosen)
+        if not chosen:
+            run.restarts += 1
+        dist = fit(cands[chosen], first, config.min_std_px)
+    if not chosen:
+        raise PolicyError(f"PIVOT's last round ({stage}) got no reply that could be read: nothing to pick from")
+    last = cands[chosen]
+    labels = [str(i) for i in chosen]
+    image = draw_candidates(rgb, last, labels, radius)
+    run.images.append(image)
+    got = _asked(run, step, _question(PivotPickQuestion, step, stage, label, last, labels, image, to_3d, 1))
+    run.fallback = not got
+    run.picked = chosen[got[0] if got else 0]  # unreadable: the first of the last round's choice (named best first)
+    run.answer = cands[run.picked]
     return run
 
 
+# ------------------------------------------------------------------ the handlers
 def _target_geometry(step: PlanStep):
     mask, label = step.target()
     ys, xs = np.nonzero(mask)
@@ -198,12 +329,14 @@ def _target_geometry(step: PlanStep):
     return mask, label, centroid, px_per_m, spread
 
 
-def _planned(kind: str, action, detail: str, choice, images: dict, run: PivotRun, *more: PivotRun,
-             label=None) -> PlannedAction:
-    runs = (run, *more)
-    return PlannedAction(kind, action, detail, choice, images, run.questions[-1].system,
+def _planned(kind: str, action, detail: str, choice, images: dict, *runs: PivotRun, label=None) -> PlannedAction:
+    return PlannedAction(kind, action, detail, choice, images, runs[0].questions[0].system,
                          [r for x in runs for r in x.replies], sum(x.reasks for x in runs), label,
                          [q for x in runs for q in x.questions], sum(x.images_sent for x in runs))
+
+
+def _images(run: PivotRun, name: str = "pivot") -> dict:
+    return {f"{name}{i}": im for i, im in enumerate(run.images)}
 
 
 class PivotPushHandler(ActionHandler):
@@ -212,29 +345,12 @@ class PivotPushHandler(ActionHandler):
     kind = "push"
 
     def plan(self, step: PlanStep) -> PlannedAction:
-        cfg = step.config
-        frame = step.frame
+        cfg, frame = step.config, step.frame
         mask, label, centroid, px_per_m, spread = _target_geometry(step)
         z = push_height(object_top(frame, mask))
-        rng = step.rng
-        theta = rng.uniform(0, 2 * np.pi)
-        dirs = np.array([np.cos(theta), np.sin(theta)])
-        r = 2 * spread + cfg.clearance_m * px_per_m
-        length = cfg.push_m * px_per_m + r
-        mean = np.concatenate([centroid - r * dirs, centroid - r * dirs + length * dirs])
-        cov = np.diag([r ** 2, r ** 2, length ** 2, length ** 2])
+        reach = 2 * spread + cfg.clearance_m * px_per_m
+        first = AroundTarget(centroid, reach, cfg.push_m * px_per_m + reach)
         obstacles, free_px = step.obstacles(mask, label, listed=False), free_radius_px(frame, mask)
-        done = []
-
-        def first(c):  # the first round: arrows all round the target
-            if done:
-                return off_obstacles(c)
-            done.append(True)
-            n = len(c)
-            ang = rng.uniform(0, 2 * np.pi) + np.arange(n) * 2 * np.pi / n
-            u = np.column_stack([np.cos(ang), np.sin(ang)])
-            s = centroid - r * rng.uniform(0.8, 1.3, n)[:, None] * u
-            return off_obstacles(np.hstack([s, s + length * rng.uniform(0.7, 1.4, n)[:, None] * u]))
 
         def off_obstacles(c):  # an arrow whose tail is on another object moves, whole, onto free table
             tails = nearest_free(obstacles, c[:, :2], free_px)
@@ -244,13 +360,13 @@ class PivotPushHandler(ActionHandler):
             a, b = point_on_plane(c[:2], frame.camera, z), point_on_plane(c[2:], frame.camera, z)
             return Push(tuple(float(v) for v in a), tuple(float(v) for v in b), label)
 
-        run = run_pivot(step, "push", mean, cov, to_3d, mask=mask, label=label, postprocess=first)
-        return _planned("push", to_3d(run.answer), f"push along the mean of arrows {_ids(run)}", _choice(run),
-                        {f"pivot{i}": im for i, im in enumerate(run.images)}, run, label=label)
+        run = run_pivot(step, "push", first, to_3d, label=label, postprocess=off_obstacles)
+        return _planned("push", to_3d(run.answer), f"push along arrow {run.picked}", _choice(run), _images(run), run,
+                        label=label)
 
 
 class PivotLiftHandler(ActionHandler):
-    """Points on the target (snapped onto its mask); the grasp at the mean of the last three."""
+    """Points around the target; each means the grasp at the nearest point of its mask."""
 
     kind = "lift"
 
@@ -260,24 +376,23 @@ class PivotLiftHandler(ActionHandler):
         ys, xs = np.nonzero(mask)
         mask_pts = np.column_stack([xs, ys]).astype(float)
 
-        def onto_mask(c):
-            out = c.copy()
-            for i, p in enumerate(c):
-                if not mask[round(float(p[1])), round(float(p[0]))]:
-                    out[i] = mask_pts[np.argmin(((mask_pts - p) ** 2).sum(1))]
-            return out
+        def onto_mask(p):
+            if mask[int(np.clip(round(float(p[1])), 0, mask.shape[0] - 1)),
+                    int(np.clip(round(float(p[0])), 0, mask.shape[1] - 1))]:
+                return np.asarray(p, float)
+            return mask_pts[np.argmin(((mask_pts - p) ** 2).sum(1))]
 
         def to_3d(c):
-            return GraspAt(*grasp_to_3d(c, "centroid", frame, mask))
+            return GraspAt(*grasp_to_3d(onto_mask(c), "centroid", frame, mask, step.config.inward_m))
 
-        run = run_pivot(step, self.kind, centroid, np.eye(2) * spread ** 2, to_3d, mask=mask, label=label,
-                        postprocess=onto_mask)
-        return run, to_3d(onto_mask(run.answer[None])[0]), label
+        first = Gaussian(centroid, np.full(2, max(spread, MIN_STD_PX)))  # on the target, its own spread
+        run = run_pivot(step, self.kind, first, to_3d, label=label)
+        return run, to_3d(run.answer), label
 
     def plan(self, step: PlanStep) -> PlannedAction:
         run, at, label = self.grasp(step)
-        return _planned("lift", Lift(at.point, at.yaw, label), f"lift at the mean of points {_ids(run)}",
-                        _choice(run), {f"pivot{i}": im for i, im in enumerate(run.images)}, run, label=label)
+        return _planned("lift", Lift(at.point, at.yaw, label), f"lift at point {run.picked}", _choice(run),
+                        _images(run), run, label=label)
 
 
 class PivotGraspHandler(PivotLiftHandler):
@@ -291,18 +406,17 @@ class PivotGraspHandler(PivotLiftHandler):
         h, w = frame.rgb.shape[:2]
         mask = step.target()[0]
         obstacles, free_px = step.obstacles(mask, label, listed=False), free_radius_px(frame, mask)
-        place_run = run_pivot(step, "place", np.array([w / 2, h / 2]), np.diag([(w / 4) ** 2, (h / 4) ** 2]),
+        place_run = run_pivot(step, "place", Gaussian(np.array([w / 2, h / 2]), np.full(2, PRIOR_STD_PX)),
                               lambda c: surface_point(frame, c), label=label,
                               postprocess=lambda c: nearest_free(obstacles, c, free_px))
         try:
             place = surface_point(frame, place_run.answer)
         except ValueError as exc:
             raise PolicyError(f"the place point is not on the table: {exc}") from exc
-        images = {f"pivot{i}": im for i, im in enumerate(run.images)}
-        images.update({f"place{i}": im for i, im in enumerate(place_run.images)})
         return _planned("grasp", PickPlace(at.point, at.yaw, place, label),
-                        f"grasp at the mean of points {_ids(run)}, place at the mean of {_ids(place_run)}",
-                        {"grasp": _choice(run), "place": _choice(place_run)}, images, run, place_run, label=label)
+                        f"grasp at point {run.picked}, place at point {place_run.picked}",
+                        {"grasp": _choice(run), "place": _choice(place_run)},
+                        {**_images(run), **_images(place_run, "place")}, run, place_run, label=label)
 
 
 class PivotObserveHandler(ActionHandler):
@@ -326,8 +440,8 @@ class PivotObserveHandler(ActionHandler):
         def camera_at(c):
             return np.asarray(surface_point(frame, c)) + np.array([0.0, 0.0, CAMERA_HEIGHT_M])
 
-        run = run_pivot(step, "observe", np.array([w / 2, h / 2]), np.diag([(w / 4) ** 2, (h / 4) ** 2]),
-                        camera_at, label=label)
+        run = run_pivot(step, "observe", Gaussian(np.array([w / 2, h / 2]), np.full(2, PRIOR_STD_PX)), camera_at,
+                        label=label)
         try:
             pos = camera_at(run.answer)
         except ValueError as exc:
@@ -335,26 +449,26 @@ class PivotObserveHandler(ActionHandler):
         if np.linalg.norm((look - pos)[:2]) < 1e-3:
             look = look + np.array([1e-3, 0.0, 0.0])
         action = MoveCamera(look_at_pose(pos, look), tuple(float(v) for v in look))
-        return _planned("observe", action, f"observe from above the mean of points {_ids(run)}", _choice(run),
-                        {f"pivot{i}": im for i, im in enumerate(run.images)}, run, label=label)
+        return _planned("observe", action, f"observe from above point {run.picked}", _choice(run), _images(run), run,
+                        label=label)
 
 
 class PivotPolicy(Policy):
-    """PIVOT over the ZS-IP loop (push, grasp, lift; observe for ``pivot-active``, as the method allows)."""
+    """PIVOT over the ZS-IP loop: push, grasp and lift (``pivot``), camera moves (``pivot-active``)."""
 
     name = "PIVOT"
     handlers = (PivotPushHandler, PivotGraspHandler, PivotLiftHandler, PivotObserveHandler)
 
 
-register_method(Method("pivot", "PIVOT-style iterative visual prompting (sampled, numbered candidates, refitted 3 "
-                       "times); push, grasp, lift", actions=("push", "grasp", "lift"), policy=PivotPolicy))
-register_method(Method("pivot-active", "PIVOT-style with camera moves: push, grasp, lift and observe",
+register_method(Method("pivot", "PIVOT-style iterative visual prompting with interaction (the paper's 'PIVOT w "
+                       "interact perception'): push, grasp, lift; 25 then 10 numbered circles, 3 rounds, final pick",
+                       actions=("push", "grasp", "lift"), policy=PivotPolicy))
+register_method(Method("pivot-active", "PIVOT-style with camera moves only (the paper's 'PIVOT w active "
+                       "perception')", actions=("observe",), policy=PivotPolicy))
+register_method(Method("pivot-all", "PIVOT-style with push, grasp, lift and camera moves (not in the paper)",
                        policy=PivotPolicy))
 
 
-def _ids(run: PivotRun) -> str:
-    return ", ".join(str(i + 1) for i in run.chosen[-1]) if run.chosen else "-"
-
-
 def _choice(run: PivotRun) -> dict:
-    return {"chosen": [[i + 1 for i in c] for c in run.chosen], "answer": [float(v) for v in run.answer]}
+    return {"chosen": [list(c) for c in run.chosen], "picked": run.picked, "restarts": run.restarts,
+            "fallback": run.fallback, "answer": [float(v) for v in run.answer]}

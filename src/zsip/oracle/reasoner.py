@@ -37,8 +37,10 @@ from zsip.agent.questions import (
     GraspQuestion,
     LiftQuestion,
     MokaGraspQuestion,
+    MokaLiftQuestion,
     MokaPushQuestion,
     ObserveQuestion,
+    PivotPickQuestion,
     PivotQuestion,
     PushQuestion,
     Question,
@@ -79,9 +81,23 @@ class OracleVLM(BaseVLM):
         self.latency_s, self.jitter_s = float(latency_s), float(jitter_s)
         self._latency_rng = np.random.default_rng([int(seed), 1])  # its own stream: the choices stay the same
 
-    def cache_identity(self) -> dict[str, Any]:
-        """What the replies depend on besides the request (the response cache keys on it; latency is not)."""
-        return {"noise": self.noise, "seed": self.seed}
+    def cache_identity(self) -> dict[str, Any] | None:
+        """What the replies depend on besides the request, for the response cache; ``None``: never cached.
+
+        A cache must not change a sweep's results. The replies read the world, which the request does not
+        hold, so the key names the scene (task, seed, every object's starting pose: clutter included) and no
+        reply crosses into another scene. With noise a reply also depends on how many draws the earlier ones
+        took, which a cached reply skips (a resumed episode would draw differently from a fresh one), and one
+        request's noisy draw would be repeated for another episode: a noisy oracle is not cached. Without a
+        simulated latency it costs nothing, so there is nothing to save either."""
+        if self.noise > 0 or (self.latency_s <= 0 and self.jitter_s <= 0):
+            return None
+        scene = None
+        if self.scene is not None:
+            scene = {"task": self.scene.task.id, "seed": int(self.scene.seed),
+                     "objects": {name: [round(float(v), 6) for v in (*pose.pos, *pose.quat)]
+                                 for name, pose in sorted(self.scene.initial_poses.items())}}
+        return {"noise": self.noise, "seed": self.seed, "scene": scene}
 
     def _wait(self) -> None:
         if self.latency_s <= 0 and self.jitter_s <= 0:
@@ -227,7 +243,7 @@ class OracleVLM(BaseVLM):
         return keypoints[self.pick(scores, noisy)]
 
     @answer.register
-    def _(self, q: LiftQuestion, noisy: bool):  # MOKA's lift too: the same keypoints, its own reply fields
+    def _(self, q: LiftQuestion, noisy: bool):
         kp = self._keypoint(q.keypoints, q.target, noisy)
         return q.reply_model(thought=f"Keypoint {kp.id} is a stable place to grasp the target.", keypoint=kp.id)
 
@@ -271,11 +287,12 @@ class OracleVLM(BaseVLM):
         return q.reply_model(thought="From there the camera can look past the occluder at the goal.",
                              vertex_x=round(gx, 1), vertex_y=round(gy, 1), vertex_z=layer, orient_x=orient)
 
-    # ----------------------------------------------------------- MOKA-style tiles
+    # ----------------------------------------------------------- MOKA-style keypoints and tiles
     def _nearest(self, options, point, noisy: bool, penalty=None):
-        scores = [float(np.linalg.norm(np.asarray(o.meaning[:2]) - point[:2])) + (penalty(o) if penalty else 0.0)
-                  for o in options]
-        return options[self.pick(scores, noisy)]
+        usable = [o for o in options if o.meaning is not None] or list(options)
+        scores = [(float(np.linalg.norm(np.asarray(o.meaning[:2]) - point[:2])) if o.meaning is not None else 1e9)
+                  + (penalty(o) if penalty else 0.0) for o in usable]
+        return usable[self.pick(scores, noisy)]
 
     def _on_object(self, frame, px) -> bool:
         """Whether pixel ``px`` (or one next to it) shows an object: a fingertip started there would land on it."""
@@ -285,30 +302,63 @@ class OracleVLM(BaseVLM):
 
     @answer.register
     def _(self, q: MokaPushQuestion, noisy: bool):
+        """The contact keypoint where the expert's push line meets the target's near side, the pre-contact tile
+        nearest the expert's start (off every object) and the post-contact tile nearest its end, each leg of
+        pre -> contact -> post within 60 degrees of the expert's direction where a tile allows."""
         want = self._want_push(q.target)
         if want is None:
             raise VLMError(f"the oracle cannot locate the target {q.target!r}")
         start, end = want
-        pre = self._nearest(q.tiles, start, noisy, lambda o: 1e4 if self._on_object(q.frame, o.mark_px) else 0.0)
         way = (end - start)[:2]
+        way = way / max(float(np.linalg.norm(way)), 1e-9)
+        centre = self._where(q.target)
+        centre = start[:2] + way * 0.05 if centre is None else centre[:2]
 
-        def off_course(o) -> float:  # the push from pre to this tile must keep within 60 degrees of the expert's
-            if o.id == pre.id:
-                return float("inf")
-            d = np.subtract(o.meaning, pre.meaning)[:2]
-            return 1e4 if float(d @ way) < 0.5 * np.linalg.norm(d) * np.linalg.norm(way) else 0.0
+        def contact_miss(o) -> float:  # off the expert's line, or on the target's far side
+            r = np.asarray(o.meaning[:2]) - start[:2]
+            behind = float((np.asarray(o.meaning[:2]) - centre) @ way)
+            # the near side of the target is preferred (the fingers touch it first), its far side excluded
+            return abs(r[0] * way[1] - r[1] * way[0]) / 0.01 + 0.5 * behind / 0.01 + (1e3 if behind > 0.005 else 0.0)
 
-        post = self._nearest(q.tiles, end, noisy, off_course)
-        return q.reply_model(thought=f"Pushing from tile {pre.id} to tile {post.id} moves the target off what the "
-                             "question asks about.", pre_contact_tile=pre.id, post_contact_tile=post.id)
+        scores = [contact_miss(o) if o.meaning is not None else 1e9 for o in q.contacts]
+        contact = q.contacts[self.pick(scores, noisy)]
+        c = np.asarray(contact.meaning[:2])
+
+        def along(a, b) -> bool:  # the leg a -> b keeps within 60 degrees of the expert's direction
+            d = np.asarray(b, float)[:2] - np.asarray(a, float)[:2]
+            n = float(np.linalg.norm(d))
+            return n < 1e-6 or float(d @ way) >= 0.5 * n
+
+        def pre_off(o) -> float:
+            return (1e4 if self._on_object(q.frame, o.mark_px) else 0.0) + (0.0 if along(o.meaning, c) else 1e3)
+
+        pre = self._nearest(q.tiles, start, noisy, pre_off)
+        post = self._nearest(q.tiles, end, noisy, lambda o: 0.0 if along(c, o.meaning) else 1e3)
+        tile = q.tile_of(contact.mark_px)
+        return q.reply_model(reasoning=f"Pushing from tile {pre.id} through {contact.id} to tile {post.id} moves the "
+                             "target off what the question asks about.", target_keypoint=contact.id,
+                             target_tile=tile.id if tile else None, pre_contact_tile=pre.id, post_contact_tile=post.id)
+
+    @answer.register
+    def _(self, q: MokaLiftQuestion, noisy: bool):
+        kp = self._keypoint(q.keypoints, q.target, noisy)
+        return q.reply_model(reasoning=f"Keypoint {kp.id} is a stable place to grasp the target.",
+                             grasp_keypoint=kp.id)
 
     @answer.register
     def _(self, q: MokaGraspQuestion, noisy: bool):
+        """The grasp keypoint nearest the expert's grasp; the place — a Q keypoint on the receptacle or a free
+        tile, whichever means a point nearer the expert's place."""
         kp = self._keypoint(q.keypoints, q.target, noisy)
         want = self._want_place(q.target)
         place = want if want is not None else np.asarray(kp.meaning.point)
-        return q.reply_model(thought=f"Keypoint {kp.id} is a stable place to grasp the target.", keypoint=kp.id,
-                             place_tile=self._nearest(q.tiles, place, noisy).id)
+        to = self._nearest((*q.contacts, *q.tiles), place, noisy)
+        why = f"Keypoint {kp.id} is a stable place to grasp the target; {to.id} is where it should go."
+        if to in q.contacts:
+            tile = q.tile_of(to.mark_px)
+            return q.reply_model(reasoning=why, grasp_keypoint=kp.id, target_keypoint=to.id,
+                                 target_tile=tile.id if tile else None)
+        return q.reply_model(reasoning=why, grasp_keypoint=kp.id, pre_contact_tile=to.id)
 
     # ----------------------------------------------------------- PIVOT-style candidates
     def _pivot_miss(self, q: PivotQuestion):
@@ -327,15 +377,22 @@ class OracleVLM(BaseVLM):
         want = np.array([0.5, 0.0, 0.0]) if want is None else want
         return lambda m: float(np.linalg.norm(np.asarray(getattr(m, "point", m))[:2] - want[:2]))
 
-    @answer.register
-    def _(self, q: PivotQuestion, noisy: bool):
+    def _pivot(self, q: PivotQuestion, noisy: bool):
         miss = self._pivot_miss(q)
         scores = [miss(o.meaning) if o.meaning is not None else 1e9 for o in q.candidates]
         best = self.pick(scores, noisy)
-        rest = [i for i in np.argsort(scores) if i != best][:q.keep - 1]
+        rest = [int(i) for i in np.argsort(scores) if i != best][:q.keep - 1]
         picked = [q.candidates[i].id for i in [best, *rest]]
-        return q.reply_model(thought="These candidates come closest to the action that reveals what the question "
-                             "asks.", best=picked)
+        return q.reply_model(analysis="These circles come closest to the action that reveals what the question "
+                             "asks.", points=picked)
+
+    @answer.register
+    def _(self, q: PivotQuestion, noisy: bool):
+        return self._pivot(q, noisy)
+
+    @answer.register
+    def _(self, q: PivotPickQuestion, noisy: bool):  # the final pick: the one of the last three nearest the expert
+        return self._pivot(q, noisy)
 
     # ----------------------------------------------------------- RAIG's example pick
     @answer.register

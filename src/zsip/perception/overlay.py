@@ -915,8 +915,11 @@ def pushlines_onto(cv: Canvas, lines: list[PushLine]) -> None:
 
 
 def keypoints_onto(cv: Canvas, keypoints: list[Keypoint], mask: np.ndarray | None = None,
-                   priority: int = 0) -> None:
-    """Grasp keypoints on ``cv``: filled magenta dots in white rings, labelled P1..P5 on yellow plates."""
+                   priority: int = 0, prefix: str = "P", colour=KEY_COLOUR, plate_style="keypoint") -> None:
+    """Grasp keypoints on ``cv``: filled magenta dots in white rings, labelled P1..P5 on yellow plates.
+
+    ``prefix``, ``colour`` and ``plate_style`` let another set of keypoints read apart (MOKA's blue Q1..Q6 on
+    the object acted on, beside its red P1..P6 on the object grasped)."""
     r = cv.px(5.0)
     inner = [kp.xy for kp in keypoints if kp.kind == "centroid"]
     m = cv2.moments(np.asarray(mask, np.uint8), binaryImage=True) if mask is not None and not inner else {"m00": 0}
@@ -928,12 +931,58 @@ def keypoints_onto(cv: Canvas, keypoints: list[Keypoint], mask: np.ndarray | Non
         centre = np.mean([kp.xy for kp in keypoints], axis=0)
     else:
         centre = np.zeros(2)
-    boxes = [cv.dot(kp.xy, r, KEY_COLOUR) for kp in keypoints]
+    boxes = [cv.dot(kp.xy, r, colour) for kp in keypoints]
     for kp, box in zip(keypoints, boxes):
         out = np.asarray(kp.xy, float) - centre
         prefer = None if kp.kind == "centroid" or np.hypot(*out) < 1.0 else out
-        cv.label(f"P{kp.index}", kp.xy, "keypoint", "keypoint", mark_r=(box[2] - box[0]) / 2, mark_box=box,
-                 prefer=prefer, priority=priority)
+        cv.label(f"{prefix}{kp.index}", kp.xy, plate_style, "keypoint", mark_r=(box[2] - box[0]) / 2,
+                 mark_box=box, prefer=prefer, priority=priority)
+
+
+def draw_numbered_circles(rgb: np.ndarray, centres, labels, radius: float, tails=None,
+                          mask: np.ndarray | None = None, colours=None, edge=(25, 25, 25),
+                          alpha: float = 0.6) -> np.ndarray:
+    """PIVOT's marks: a white disc of ``radius`` with a dark edge and its number in black at its centre.
+
+    The original (the PIVOT authors' demo) draws each candidate as such a disc, blended at ``alpha`` 0.6 over
+    the image, the label centred in it. ``tails``: where each candidate's arrow starts (a push), drawn in its
+    own colour (``colours``) from a small ring to the disc's edge, under the discs. The discs are drawn in
+    order, so a later one covers an earlier where they meet (the sampler keeps them apart). The labels are
+    recorded (:func:`labels_of`), each box the number's own (inside its disc).
+    """
+    centres = np.asarray(centres, float).reshape(-1, 2)
+    labels = [str(t) for t in labels]
+    if len(labels) != len(centres):
+        raise ValueError(f"{len(centres)} circles but {len(labels)} labels: give one label per circle")
+    if tails is not None and len(tails) != len(centres):
+        raise ValueError(f"{len(centres)} circles but {len(tails)} arrow tails: give one tail per circle, or none")
+    cv = Canvas(rgb, mask)
+    if tails is not None:
+        colours = colours or [LINE_COLOUR] * len(centres)
+        for t, c, col in zip(np.asarray(tails, float), centres, colours):
+            v = c - t
+            n = float(np.hypot(*v))
+            tip = c - v / n * radius if n > radius else c  # the head touches the disc's edge
+            cv.arrow(t, tip, col, col)
+            cv.ring(t, cv.px(3.5), col, max(1, round(2 * cv.unit)))
+    out = cv.finish()
+    overlay = out.copy()
+    r16 = int(round(radius * 16))
+    width = max(2, round(3 * cv.unit))
+    for c in centres:
+        cv2.circle(overlay, subpixel(c), r16, edge, width, cv2.LINE_AA, shift=4)
+        cv2.circle(overlay, subpixel(c), r16, (255, 255, 255), -1, cv2.LINE_AA, shift=4)
+    out = cv2.addWeighted(overlay, alpha, out, 1 - alpha, 0)
+    img = Image.fromarray(out)
+    draw = ImageDraw.Draw(img)
+    font = _font(max(8, int(round(radius))))
+    drawn = list(labels_of(rgb) or [])
+    for c, text in zip(centres, labels):
+        at = (float(c[0]), float(c[1]))
+        draw.text(at, text, font=font, fill=(0, 0, 0), anchor="mm")
+        x0, y0, x1, y1 = draw.textbbox(at, text, font=font, anchor="mm")  # the number's own box, inside its disc
+        drawn.append(Label(text, at, (int(x0), int(y0), int(np.ceil(x1)), int(np.ceil(y1))), "pivot_circle"))
+    return _record(np.asarray(img).copy(), drawn)
 
 
 def draw_pushlines(rgb: np.ndarray, lines: list[PushLine], mask: np.ndarray | None = None) -> np.ndarray:

@@ -6,10 +6,12 @@ in :mod:`~zsip.agent.questions.zsip`, the baselines' in :mod:`~zsip.agent.questi
 
 from zsip.agent.questions.base import Asked, FreeField, Option, Picture, Question, ask, dash_lines, jsonable
 from zsip.agent.questions.marks import (
+    ContactPush,
     ExampleQuestion,
     MokaGraspQuestion,
     MokaLiftQuestion,
     MokaPushQuestion,
+    PivotPickQuestion,
     PivotQuestion,
 )
 from zsip.agent.questions.zsip import (
@@ -23,7 +25,7 @@ from zsip.agent.questions.zsip import (
 )
 
 __all__ = [
-    "AnalyserQuestion", "Asked", "Decision", "ExampleQuestion", "FreeField", "GraspAt", "GraspQuestion",
+    "AnalyserQuestion", "Asked", "ContactPush", "Decision", "ExampleQuestion", "FreeField", "GraspAt", "GraspQuestion",
     "LiftQuestion", "MokaGraspQuestion", "MokaLiftQuestion", "MokaPushQuestion", "ObserveQuestion", "Option",
-    "Picture", "PivotQuestion", "PushQuestion", "Question", "ask", "dash_lines", "jsonable",
+    "Picture", "PivotPickQuestion", "PivotQuestion", "PushQuestion", "Question", "ask", "dash_lines", "jsonable",
 ]
