@@ -6,7 +6,8 @@ Issue 16's measurements, in one run on one machine (ratios are what count):
 2. **0 s**: the oracle answering at once, ``--workers`` processes, in-flight sized by the workers (1 each);
 3. **5 s**: the oracle waiting 5 s before each reply (``--oracle-latency 5``, no CPU), in-flight sized
    by the workers to the measured latency: throughput (episodes/hour) as a share of 0 s, the in-flight
-   level, resident memory of every process of the sweep (RSS and PSS summed, peak), and the results
+   level, resident memory of every process of the sweep (its driver and workers, not this measuring
+   process; RSS and PSS summed, peak; RSS shares count once per process, PSS splits them), and the results
    compared with the serial run (success, status, answer, step count per episode);
 4. **cache**: the 5 s sweep again from its response cache: a plain rerun (resumes: nothing to run), and
    the episodes run again (``results.jsonl`` removed): model calls and time against the first run;
@@ -18,7 +19,7 @@ Issue 16's measurements, in one run on one machine (ratios are what count):
 Usage::
 
     python benchmarks/bench_throughput.py [--tasks all] [--methods zsip,pivot] [--trials 2] [--workers 2]
-        [--latency 5] [--skip serial,ratelimit] [--out DIR]
+        [--latency 5] [--skip serial,cache,ratelimit] [--out DIR]
 
 Prints each phase as it ends, then the table; exits 0 whatever the figures are.
 """
@@ -69,19 +70,22 @@ def _rss_pss_mb(pid: int) -> tuple[float, float]:
 
 
 class Sampler:
-    """Every 0.5 s: resident memory of this process and its children, and the sweep's episodes in flight."""
+    """Every 0.5 s: resident memory of the sweep (its driver process, ``root``, and all that process's
+    children: the workers; not this measuring process), and the sweep's episodes in flight."""
 
     def __init__(self, monitor=None):
         self.monitor = monitor
+        self.root: int | None = None
         self.peak_rss = self.peak_pss = 0.0
         self.peak_procs = 0
         self.in_flight: list[int] = []
+        self.points: list[tuple[int, float]] = []  # (episodes in flight, RSS MB)
         self._stop = threading.Event()
         self._t = threading.Thread(target=self._run, daemon=True)
 
     def _run(self):
         while not self._stop.is_set():
-            pids = _tree(os.getpid())
+            pids = _tree(self.root) if self.root else []
             rss = pss = 0.0
             for p in pids:
                 r, s = _rss_pss_mb(p)
@@ -90,7 +94,18 @@ class Sampler:
             self.peak_procs = max(self.peak_procs, len(pids))
             if self.monitor is not None:
                 self.in_flight.append(self.monitor.in_flight)
+                if pids:
+                    self.points.append((self.monitor.in_flight, rss))
             self._stop.wait(0.5)
+
+    def mb_per_episode(self) -> float | None:
+        """The least-squares slope of the sweep's RSS over its episodes in flight (MB an episode adds)."""
+        import numpy as np
+
+        if len({k for k, _ in self.points}) < 2:
+            return None
+        k, r = np.array(self.points, dtype=float).T
+        return float(np.polyfit(k, r, 1)[0])
 
     def __enter__(self):
         self._t.start()
@@ -150,6 +165,7 @@ def sweep(name: str, out: Path, common: dict, **cfg) -> dict:
         threading.Thread(target=follow, daemon=True).start()
         child = get_context("spawn").Process(target=_sweep_child, args=(common, cfg, str(out), str(live)))
         child.start()
+        mem.root = child.pid
         child.join()
         stop.set()
     wall = time.perf_counter() - t0
@@ -161,7 +177,7 @@ def sweep(name: str, out: Path, common: dict, **cfg) -> dict:
     res = {
         "name": name, "wall_s": wall, "cpu_s": _cpu_s() - c0, "episodes": len(rows), "ran": monitor.done,
         "eph": 3600 * monitor.done / wall if monitor.done else 0.0,
-        "rss_mb": mem.peak_rss, "pss_mb": mem.peak_pss, "procs": mem.peak_procs,
+        "rss_mb": mem.peak_rss, "pss_mb": mem.peak_pss, "procs": mem.peak_procs, "mb_per_episode": mem.mb_per_episode(),
         "in_flight_max": max(mem.in_flight or [0]),
         "in_flight_mean": (sum(mem.in_flight) / len(mem.in_flight)) if mem.in_flight else 0.0,
         "model_calls": monitor.model_calls, "cache_hits": monitor.cache_hits, "rate_waits": monitor.rate_waits,
@@ -187,15 +203,25 @@ def compare(a: list[dict], b: list[dict]) -> tuple[int, list[str]]:
 
 
 # ------------------------------------------------------------------ the rate-limited server
+def _system_text(text: str) -> str:
+    """A system prompt without the note a client that sends a JSON schema adds (the oracle's has none): the
+    prompt tells the methods apart where their first user turns are the same (zsip's and pivot's first look)."""
+    from zsip.agent.questions.base import JSON_NOTE
+
+    return text.replace(JSON_NOTE, "")
+
+
 def _canonical_user_turns(messages: list) -> str:
-    """A key of a request's non-system turns (texts; images by SHA-256, size, type, detail), whichever side."""
+    """A key of a request's turns (texts; images by SHA-256, size, type, detail), whichever side."""
     from PIL import Image
 
     out = []
     for m in messages:
-        if m["role"] == "system":
-            continue
         content = m["content"]
+        if m["role"] == "system":
+            text = content if isinstance(content, str) else "".join(p.get("text", "") for p in content)
+            out.append(["system", [{"text": _system_text(text)}]])
+            continue
         if isinstance(content, str):
             out.append([m["role"], [{"text": content}]])
             continue
@@ -218,6 +244,7 @@ def _recorded_key(request: dict) -> str:
     out = []
     for m in request["messages"]:
         if m["role"] == "system":
+            out.append(["system", [{"text": _system_text("".join(p.get("text", "") for p in m["parts"]))}]])
             continue
         parts = [p if "text" in p else {k: p[k] for k in ("image", "mime", "size", "detail")} for p in m["parts"]]
         out.append([m["role"], parts])
@@ -226,7 +253,7 @@ def _recorded_key(request: dict) -> str:
 
 class OracleServer:
     """OpenAI-compatible: at most ``limit`` served per ``window_s`` (429 + Retry-After above), replies looked
-    up in a cache of the oracle's (by the request's non-system turns); ``arrivals`` is every request's time."""
+    up in a cache of the oracle's (by the request's turns); ``arrivals`` is every request's time."""
 
     def __init__(self, cache_file: Path, limit: int = 60, window_s: float = 60.0):
         self.replies: dict[str, deque] = {}
@@ -319,7 +346,7 @@ def main() -> None:
     ap.add_argument("--in-flight", type=int, default=0, help="for the slow sweep (0: sized by the workers)")
     ap.add_argument("--burst", type=int, default=32, help="episodes in flight against the rate-limited server")
     ap.add_argument("--rpm", type=float, default=60)
-    ap.add_argument("--skip", default="", help="phases to leave out: serial, ratelimit")
+    ap.add_argument("--skip", default="", help="phases to leave out: serial, cache, ratelimit")
     ap.add_argument("--out", type=Path, default=None, help="keep the sweeps here (default: a temporary folder)")
     args = ap.parse_args()
     skip = {s.strip() for s in args.skip.split(",") if s.strip()}
@@ -340,11 +367,12 @@ def main() -> None:
     res["fast"] = sweep("0 s", root / "fast", common, workers=args.workers, cache=False)
     res["slow"] = sweep(f"{args.latency:g} s", root / "slow", common, workers=args.workers, in_flight=args.in_flight,
                         oracle_latency=args.latency)
-    res["resume"] = sweep("rerun (resume)", root / "slow", common, workers=args.workers, in_flight=args.in_flight,
-                          oracle_latency=args.latency)
-    shutil.move(root / "slow" / "results.jsonl", root / "slow" / "results.first.jsonl")
-    res["cached"] = sweep("rerun (cache)", root / "slow", common, workers=args.workers, in_flight=args.in_flight,
-                          oracle_latency=args.latency)
+    if "cache" not in skip:
+        res["resume"] = sweep("rerun (resume)", root / "slow", common, workers=args.workers,
+                              in_flight=args.in_flight, oracle_latency=args.latency)
+        shutil.move(root / "slow" / "results.jsonl", root / "slow" / "results.first.jsonl")
+        res["cached"] = sweep("rerun (cache)", root / "slow", common, workers=args.workers,
+                              in_flight=args.in_flight, oracle_latency=args.latency)
     limited = None
     if "ratelimit" not in skip:
         srv = OracleServer(root / "slow" / "vlm-cache" / "oracle.jsonl", limit=int(args.rpm))
@@ -368,9 +396,23 @@ def main() -> None:
     print(f"| {args.latency:g} s / 0 s | {slow['eph'] / fast['eph']:.0%} (target >= 70 %) |")
     print(f"| in flight at {args.latency:g} s | max {slow['in_flight_max']}, mean {slow['in_flight_mean']:.1f} over "
           f"{args.workers} workers |")
+    longest = max(slow["rows"], key=lambda r: (r.get("metrics") or {}).get("wall_s") or 0.0)
+    lc, lm = longest.get("calls") or {}, longest.get("metrics") or {}
+    print(f"| longest episode at {args.latency:g} s | {longest['task']} {longest['method']} seed {longest['seed']}: "
+          f"{lc.get('model_calls')} calls, {lc.get('model_wait_s', 0):.0f} s of model wait, "
+          f"{lm.get('wall_s') or 0:.0f} s wall |")
+    per_worker = max((r.get("in_flight") or 0) for r in slow["rows"])
+    print(f"| most in flight in one worker at {args.latency:g} s | {per_worker} |")
     print(f"| resident memory at {args.latency:g} s (all processes, peak) | RSS {slow['rss_mb'] / 1024:.2f} GB, "
           f"PSS {slow['pss_mb'] / 1024:.2f} GB (target <= 4 GB) |")
     print(f"| resident memory at 0 s | RSS {fast['rss_mb'] / 1024:.2f} GB, PSS {fast['pss_mb'] / 1024:.2f} GB |")
+    if slow["mb_per_episode"] is not None:
+        print(f"| RSS an in-flight episode adds (slope over the {args.latency:g} s sweep) | "
+              f"{slow['mb_per_episode']:.0f} MB |")
+    lw = (longest.get("calls") or {}).get("model_wait_s") or 0.0
+    if lw:
+        print(f"| bound from the longest episode's own model wait | the {args.latency:g} s sweep cannot end before "
+              f"it: ratio <= {fast['wall_s'] / lw:.0%} if it started first and cost no CPU |")
     if "serial" in res:
         same, diffs = compare(res["serial"]["rows"], slow["rows"])
         same0, diffs0 = compare(res["serial"]["rows"], fast["rows"])
@@ -385,12 +427,14 @@ def main() -> None:
               f"{limited['max_60s']} (target <= {int(args.rpm) + 2}); {limited['requests']} requests, "
               f"{limited['429']} 429s, {lim['crashed']} failed episodes, SR {lim['sr']:.2f}, "
               f"{lim['wall_s']:.0f} s, RSS {lim['rss_mb'] / 1024:.2f} GB |")
-    rs, ca = res["resume"], res["cached"]
-    print(f"| rerun of the finished sweep (resumes) | {rs['ran']} episodes, {rs['model_calls']} model calls, "
-          f"{rs['wall_s']:.1f} s = {rs['wall_s'] / slow['wall_s']:.1%} of the first run |")
-    same_c, _ = compare(slow["rows"], ca["rows"])
-    print(f"| its episodes run again from the cache | {ca['model_calls']} model calls, {ca['cache_hits']} cache hits, "
-          f"{ca['wall_s']:.0f} s = {ca['wall_s'] / slow['wall_s']:.0%} of the first run; identical {same_c}/{n} |")
+    if "cached" in res:
+        rs, ca = res["resume"], res["cached"]
+        print(f"| rerun of the finished sweep (resumes) | {rs['ran']} episodes, {rs['model_calls']} model calls, "
+              f"{rs['wall_s']:.1f} s = {rs['wall_s'] / slow['wall_s']:.1%} of the first run |")
+        same_c, _ = compare(slow["rows"], ca["rows"])
+        print(f"| its episodes run again from the cache | {ca['model_calls']} model calls, {ca['cache_hits']} cache "
+              f"hits, {ca['wall_s']:.0f} s = {ca['wall_s'] / slow['wall_s']:.0%} of the first run; identical "
+              f"{same_c}/{n} |")
 
 
 if __name__ == "__main__":

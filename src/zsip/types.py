@@ -236,7 +236,7 @@ class MoveCamera(_Action):
     kind: ClassVar[str] = "observe"
 
     def run(self, robot: Any) -> Any:
-        return robot.move_camera(self.pose)
+        return robot.move_camera(self.pose, look_at=self.look_at)
 
 
 Action = Push | PickPlace | Lift | MoveCamera

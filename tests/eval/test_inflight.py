@@ -84,10 +84,26 @@ def test_the_count_in_flight_follows_the_measured_latency(monkeypatch):
         cpu["t"] += 3.0
         slow.finished({"calls": {"model_wait_s": 25.0}})
     assert slow.target() == 10  # (3 + 25) / 3 = 9.3
-    # before the worker has measured anything: the priors, 8 s of CPU and 5 calls of the oracle's latency
-    assert InFlightSizer(cap=32, latency_hint_s=5.0).target() == 4  # (8 + 25) / 8 = 4.1
-    assert InFlightSizer(cap=3, latency_hint_s=5.0).target() == 3  # the memory cap holds
+    # before the worker has measured anything: the priors, 12 s of CPU and 5 calls of the oracle's latency
+    assert InFlightSizer(cap=32, latency_hint_s=5.0).target() == 3  # (12 + 25) / 12 = 3.1
+    assert InFlightSizer(cap=2, latency_hint_s=5.0).target() == 2  # the memory cap holds
     assert InFlightSizer(fixed=7).target() == 7
+    # fresh episodes piling up cost little CPU each so far: that must not make the count run away
+    piling = InFlightSizer(cap=32, latency_hint_s=5.0)
+    for _ in range(10):
+        piling.started()
+    cpu["t"] += 12.0
+    assert piling.target() == 3
+    # overlapping episodes: each is given an even share of the CPU spent while it was in flight
+    shared = InFlightSizer(cap=32)
+    a = shared.started()
+    cpu["t"] += 10.0  # a alone: 10
+    b = shared.started()
+    cpu["t"] += 10.0  # 5 each
+    shared.finished({"calls": {"model_wait_s": 30.0}}, a)
+    cpu["t"] += 5.0  # b alone: 5
+    shared.finished({"calls": {"model_wait_s": 30.0}}, b)
+    assert shared.estimate() == pytest.approx((12.5, 30.0))  # (15 + 10) / 2
 
 
 def test_a_worker_process_that_dies_takes_only_its_culprit_down(tmp_path):
@@ -113,7 +129,8 @@ def test_the_oracle_waits_without_using_cpu():
     assert 0.6 <= wall and cpu < 0.05
     a, b = OracleVLM(latency_s=1, jitter_s=0.5, seed=4), OracleVLM(seed=4)
     assert a.rng.random() == b.rng.random()  # the latency has its own random stream: the choices are the same
-    assert a.cache_identity() == b.cache_identity() == {"noise": 0.0, "seed": 4}
+    assert a.cache_identity() == {"noise": 0.0, "seed": 4, "scene": None}
+    assert b.cache_identity() is None  # no latency: nothing to save (zsip.vlm.cache)
 
 
 def test_worlds_render_the_same_pixels_from_several_threads():
@@ -189,20 +206,15 @@ def test_the_commands_offer_the_options():
         assert opt in run
 
 
-def test_a_runtime_travels_as_json_to_workers_that_did_not_get_it(monkeypatch, tmp_path):
+def test_a_runtime_travels_to_the_workers_whole():
+    import pickle
+
     from zsip.vlm.ratelimit import FileStore, RateLimit, RayStore
 
-    rt = Runtime(cache=str(tmp_path / "c"), rate_store=FileStore(tmp_path), rate_limits={"*": RateLimit.per_minute(60)},
-                 oracle_latency=5.0, oracle_jitter=1.0)
-    back = inflight.runtime_from_json(inflight.runtime_to_json(rt))
-    assert back.rate_limits == rt.rate_limits and back.rate_store.folder == tmp_path
-    assert (back.cache, back.oracle_latency, back.oracle_jitter) == (rt.cache, 5.0, 1.0)
-    ray_rt = inflight.runtime_from_json(inflight.runtime_to_json(Runtime(rate_store=RayStore("w", "ns"))))
+    rt = Runtime(cache="/tmp/c", rate_store=FileStore("/tmp/w"), rate_limits={"*": RateLimit.per_minute(60)},
+                 oracle_latency=5.0, oracle_jitter=1.0, clutter=2)
+    back = pickle.loads(pickle.dumps(rt))  # what a worker process or a Ray actor is given
+    assert back.rate_limits == rt.rate_limits and str(back.rate_store.folder) == "/tmp/w"
+    assert (back.cache, back.oracle_latency, back.oracle_jitter, back.clutter) == ("/tmp/c", 5.0, 1.0, 2)
+    ray_rt = pickle.loads(pickle.dumps(Runtime(rate_store=RayStore("w", "ns"))))
     assert (ray_rt.rate_store.name, ray_rt.rate_store.namespace) == ("w", "ns")
-    monkeypatch.setattr(inflight, "_installed", False)
-    monkeypatch.setattr(inflight, "_runtime", Runtime())
-    monkeypatch.setenv(inflight.RUNTIME_ENV, inflight.runtime_to_json(rt))
-    try:
-        assert inflight.current_runtime().oracle_latency == 5.0  # what a Ray worker does
-    finally:
-        inflight.worker_setup(Runtime())

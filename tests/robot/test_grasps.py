@@ -115,3 +115,24 @@ def test_a_camera_move_is_centred_on_the_point_it_was_aimed_at_within_2cm(choice
     px = bench.world.camera_info("cam1").project(np.asarray(action.look_at)[None])[0]
     assert np.linalg.norm(px - (319.5, 239.5)) < 30
     bench.close()
+
+
+@pytest.mark.parametrize("choice", [(5.0, 5.0, 0, 1), (0.0, 1.7, 2, 2)])
+def test_a_tilted_view_beyond_the_arms_reach_leans_towards_the_vertical_about_its_point(choice):
+    """Tilted 35 degrees across the table's far (near) edge the camera would stand beyond the arm's reach (in the
+    base): it looks at the same point from a steeper view, still centred on it."""
+    bench = ChoiceBench("task2", 0)
+    q, _ = bench.question("observe")
+    gx, gy, layer, orient = choice
+    action = q.resolve(ObserveChoice(vertex_x=gx, vertex_y=gy, vertex_z=layer, orient_x=orient)).action
+    result = action.run(bench.robot)
+    assert result.ok, result.describe()
+    assert result.details["tilt_asked_deg"] == pytest.approx(35, abs=1)
+    assert result.details["tilt_deg"] < 30
+    T = bench.world.camera_info("cam1").T_base_cam
+    assert np.degrees(np.arccos(-T[2, 2])) == pytest.approx(result.details["tilt_deg"], abs=3)
+    d = np.asarray(action.look_at) - T[:3, 3]
+    assert d @ T[:3, 2] > 0.2 and np.linalg.norm(d - (d @ T[:3, 2]) * T[:3, 2]) < 0.02
+    px = bench.world.camera_info("cam1").project(np.asarray(action.look_at)[None])[0]
+    assert np.linalg.norm(px - (319.5, 239.5)) < 30
+    bench.close()

@@ -152,3 +152,18 @@ def test_path_length_of_a_straight_line_matches_its_length():
     assert result.ok, result.describe()
     travelled = robot.path_length - before
     assert travelled == pytest.approx(0.20, rel=0.05)
+
+
+@pytest.mark.parametrize("start, end", [((0.277, 0.007), (0.361, 0.104)),  # out from right by the base
+                                        ((0.332, 0.035), (0.243, 0.113))])  # in towards it
+def test_a_push_beside_the_base_is_followed_through_the_folded_arms_posture_change(start, end):
+    """By the base the folded arm's joints 1 and 3 line up: the hand stays on the line while they swing round."""
+    d = np.subtract(end, start) / np.linalg.norm(np.subtract(end, start))
+    centre = np.array(start) + 0.045 * d  # a 3 cm block, its near side 3 cm after the start
+    w = World([Placed(lib.block("cube", lib.RED, (0.03, 0.03, 0.03)), (*centre, 0.0), float(np.arctan2(d[1], d[0])))])
+    robot = MujocoRobot(w)
+    result = robot.push((*start, 0.015), (*end, 0.015))
+    assert result.ok, result.describe()
+    w.step(0.3)
+    moved = np.subtract(w.object_pose("cube").pos[:2], centre)
+    assert moved @ d > 0.05

@@ -160,3 +160,37 @@ def test_an_empty_or_garbage_file_is_no_error(tmp_path, broken):
     a = CachedVLM(Counting(["ok"]), ResponseCache(path))
     assert ask(a).text == "ok"
     assert json.loads(path.read_text().splitlines()[-1])["reply"]["text"] == "ok"
+
+
+class Noisy(Counting):
+    """A client whose replies are not a function of the request (a noisy oracle's): it says so."""
+
+    def cache_identity(self):
+        return None
+
+
+def test_a_client_whose_replies_are_not_a_function_of_the_key_is_never_cached(tmp_path):
+    a = CachedVLM(Noisy(["draw 1", "draw 2"]), tmp_path)
+    assert [ask(a).text, ask(a).text] == ["draw 1", "draw 2"]  # each its own draw, none repeated
+    b = CachedVLM(Noisy(["draw 3"]), tmp_path)  # the next episode asks afresh too
+    assert ask(b).text == "draw 3"
+    assert not cache_file(tmp_path, a.spec).exists()
+
+
+def test_the_oracle_is_cached_only_with_a_latency_and_no_noise_and_keyed_by_its_scene(tmp_path):
+    from types import SimpleNamespace
+
+    from zsip.oracle.reasoner import OracleVLM
+    from zsip.types import Pose
+    from zsip.vlm.cache import identity
+
+    def scene(seed, x=0.1):
+        return SimpleNamespace(task=SimpleNamespace(id="task1"), seed=seed,
+                               initial_poses={"eraser": Pose((x, 0.0, 0.02)), "paper": Pose((0.4, 0.1, 0.0))})
+
+    assert not isinstance(make_vlm("oracle", cache=tmp_path), CachedVLM)  # it costs nothing: nothing to save
+    assert not isinstance(make_vlm("oracle", noise=0.3, latency_s=0.01, cache=tmp_path), CachedVLM)
+    assert isinstance(make_vlm("oracle", latency_s=0.01, scene=scene(0), cache=tmp_path), CachedVLM)
+    keys = {json.dumps(identity(OracleVLM(latency_s=0.01, seed=s.seed, scene=s), 0.0, 512), sort_keys=True)
+            for s in (scene(0), scene(1), scene(0, x=0.2), scene(0))}
+    assert len(keys) == 3  # another seed, another layout (clutter): another key; the same scene: the same

@@ -7,8 +7,8 @@ already in it (one whose run crashed is tried again). An episode that raises
 is recorded with its error and the sweep goes on. Episodes run in a process
 pool by default (``workers`` processes, started with ``spawn`` so that no
 OpenGL state is shared, each with several episodes in flight on threads
-while they wait for the model: :mod:`zsip.eval.inflight`), or as Ray tasks (``executor="ray"``, for a
-cluster: :mod:`zsip.eval.ray_executor`) through the same function, so
+while they wait for the model: :mod:`zsip.eval.inflight`), or on Ray actors (``executor="ray"``, for a
+cluster, as many episodes in flight on each: :mod:`zsip.eval.ray_executor`) through the same function, so
 both give the same rows; each row also names its executor and node. A VLM
 answered by a person (``human``, :data:`SERIAL_PROVIDERS`) runs one episode
 at a time in this process (workers 1), so the page keeps one URL.
@@ -201,11 +201,13 @@ def run_bench(cfg: BenchConfig, out: Path, progress: Callable[[dict, int, int], 
     rows = [r for r in old if not r.get("error")]
     total = len(rows) + len(todo)
     args = (str(out), cfg.max_steps, cfg.oracle_noise, cfg.save_episodes, cfg.judge)
+    if monitor is not None:
+        monitor.total, monitor.resumed = total, len(rows)
     for row in _execute(todo, args, cfg, monitor):
         _append(results, row)
         rows.append(row)
         if monitor is not None:
-            monitor.finished(row, counted_start=cfg.executor == "process")
+            monitor.finished(row)
         if progress:
             progress(row, len(rows), total)
     return rows
@@ -215,12 +217,11 @@ def _execute(todo: list[Job], args: tuple, cfg: BenchConfig, monitor=None) -> It
     if not todo:
         return
     if cfg.executor == "ray":  # rows carry node (Ray node id), host, attempt and executor
-        from zsip.eval.inflight import export_runtime, runtime_for
+        from zsip.eval.inflight import runtime_for
         from zsip.eval.ray_executor import execute_ray
 
-        export_runtime(runtime_for(cfg, args[0]))  # the cache, latency, limits and clutter, for the Ray workers
-
-        yield from execute_ray(todo, args, cfg)
+        # each actor gets the cache, latency, limits and clutter
+        yield from execute_ray(todo, args, cfg, runtime_for(cfg, args[0]), monitor)
         return
     host = socket.gethostname()
     for row in _execute_process(todo, args, cfg, monitor):

@@ -336,6 +336,8 @@ class ChoiceBench:
         T = self.world.camera_info("cam1").T_base_cam
         d = np.asarray(action.look_at) - T[:3, 3]
         axis = T[:3, 2]
+        if d @ axis <= 0:  # behind the camera: not looked at
+            return float("inf")
         return float(np.linalg.norm(d - (d @ axis) * axis))
 
     def close(self) -> None:

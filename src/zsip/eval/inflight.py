@@ -16,13 +16,14 @@ How many in flight (``--in-flight K``: that many over the whole sweep, shared
 out among the workers; default ``0``: sized by each worker as it goes) —
 enough that the CPU is still busy while the others wait: ``(C + L) / C`` per
 worker, rounded up (from a quarter above a whole number), where ``C`` is the
-CPU seconds an episode costs (the process's CPU time per episode, once it has
-spent :data:`MEASURE_AFTER_S`; :data:`CPU_PRIOR_S` before) and ``L`` its
+CPU seconds an episode costs (its fair share of the process's CPU while it
+ran, averaged over the episodes ended, once they have cost
+:data:`MEASURE_AFTER_S`; :data:`CPU_PRIOR_S` before) and ``L`` its
 seconds of model wait (the calls' wall time less the CPU the calling thread
 spent in them, rate-limit waits included; before an episode has ended, the
 calls so far times :data:`CALLS_PRIOR`, or the oracle's simulated latency
 times it). With the oracle at zero latency that is 1 per worker (the
-CPU-bound sweep of before); at 5 s a call about 5 (an episode: about 8 s of
+CPU-bound sweep of before); at 5 s a call about 4 (an episode: about 13 s of
 CPU and 7 calls). Episodes start :data:`STAGGER_S` apart. The count is capped
 by memory: an in-flight episode holds about :data:`EPISODE_MB` MB, a worker
 about :data:`WORKER_MB` MB, and all of them together stay within 75 % of the
@@ -32,8 +33,10 @@ What a worker process needs besides its episodes' arguments is a
 :class:`Runtime` (the response cache's folder, the rate limiter's store and
 limits, the oracle's latency), installed once per process with
 :func:`worker_setup`. The process-pool executor (:func:`execute_local`)
-does that in each worker it spawns; the Ray executor does the same per Ray
-worker, through :func:`run_episodes` or the threaded actor :class:`EpisodeActor`.
+does that in each worker it spawns; the Ray executor does the same in each of
+its threaded actors (:class:`zsip.eval.ray_executor.EpisodeActor`: one per
+CPU, several episodes in flight on its threads, sized by the same
+:class:`InFlightSizer`).
 
 Faults. An episode that raises becomes a ``crashed`` row and its siblings
 go on (:func:`zsip.eval.bench.run_job` never raises). A worker process that
@@ -47,7 +50,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import json
 import logging
 import math
 import os
@@ -56,7 +58,7 @@ import threading
 import time
 import traceback
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -68,9 +70,9 @@ log = logging.getLogger(__name__)
 #: model calls an episode makes, before any has ended (measured: 3-7 for the eight tasks)
 CALLS_PRIOR = 5
 #: CPU seconds an episode costs, before the worker has measured it (8 tasks x zsip, pivot with the oracle,
-#: on a 2-core CPU: 280 s for 32 episodes, rendering threads included)
-CPU_PRIOR_S = 8.0
-#: CPU seconds a worker spends before it trusts its own measure of an episode's
+#: two workers on a 2-core CPU: 409 s for 32 episodes, rendering threads included)
+CPU_PRIOR_S = 12.0
+#: CPU seconds the ended episodes of a worker must have cost before it trusts its own measure
 MEASURE_AFTER_S = 10.0
 #: how far above the break-even count a worker keeps in flight, and how much above a whole number the
 #: break-even may be before it rounds up (a CPU-bound sweep's few waits are not worth a thread)
@@ -101,50 +103,6 @@ class Runtime:
 
 _runtime = Runtime()
 _runtime_lock = threading.Lock()
-_installed = False
-#: the environment variable a driver leaves its runtime in (JSON) for workers it does not start itself (Ray's)
-RUNTIME_ENV = "ZSIP_RUNTIME"
-
-
-def runtime_to_json(runtime: Runtime) -> str:
-    """``runtime`` as JSON (the store by kind and place, the limits by their fields)."""
-    from zsip.vlm.ratelimit import FileStore, MemoryStore, RayStore
-
-    d = {f.name: getattr(runtime, f.name) for f in fields(runtime)}
-    store = runtime.rate_store
-    if isinstance(store, RayStore):
-        d["rate_store"] = {"kind": "ray", "name": store.name, "namespace": store.namespace}
-    elif isinstance(store, FileStore):
-        d["rate_store"] = {"kind": "file", "folder": str(store.folder)}
-    elif isinstance(store, MemoryStore):
-        d["rate_store"] = {"kind": "memory"}
-    elif store is not None:
-        raise TypeError(f"a runtime's rate store must be a FileStore, MemoryStore or RayStore, got {store!r}")
-    if runtime.rate_limits is not None:
-        d["rate_limits"] = {k: v.to_dict() for k, v in runtime.rate_limits.items()}
-    return json.dumps(d)
-
-
-def runtime_from_json(text: str) -> Runtime:
-    from zsip.vlm.ratelimit import FileStore, MemoryStore, RateLimit, RayStore
-
-    d = json.loads(text)
-    known = {f.name for f in fields(Runtime)}
-    d = {k: v for k, v in d.items() if k in known}
-    store = d.get("rate_store")
-    if store is not None:
-        kind = store.get("kind")
-        d["rate_store"] = (RayStore(store["name"], store["namespace"]) if kind == "ray" else
-                           FileStore(store["folder"]) if kind == "file" else MemoryStore())
-    if d.get("rate_limits") is not None:
-        d["rate_limits"] = {k: RateLimit.coerce(v) for k, v in d["rate_limits"].items()}
-    return Runtime(**d)
-
-
-def export_runtime(runtime: Runtime) -> None:
-    """Leave ``runtime`` in :data:`RUNTIME_ENV` for the workers this process's children start (a local Ray's
-    workers inherit it; on a cluster, pass it in ``ray.init(runtime_env={"env_vars": {...}})``)."""
-    os.environ[RUNTIME_ENV] = runtime_to_json(runtime)
 
 
 def runtime_for(cfg: BenchConfig, out: str | Path) -> Runtime:
@@ -165,31 +123,18 @@ def runtime_for(cfg: BenchConfig, out: str | Path) -> Runtime:
 
 def worker_setup(runtime: Runtime) -> None:
     """Install ``runtime`` in this process (a worker, a Ray worker, or the driver running episodes itself)."""
-    global _runtime, _installed
+    global _runtime
     from zsip.vlm import ratelimit
 
     with _runtime_lock:
-        _runtime, _installed = runtime, True
+        _runtime = runtime
     ratelimit.configure(runtime.rate_store, runtime.rate_limits)
     if runtime.malloc_arenas:
         _mallopt_arena_max(runtime.malloc_arenas)
 
 
 def current_runtime() -> Runtime:
-    """The runtime :func:`worker_setup` installed; in a process that installed none (a Ray worker), the one
-    its driver exported (:func:`export_runtime`), installed now; else the defaults."""
-    with _runtime_lock:
-        if _installed:
-            return _runtime
-    text = os.environ.get(RUNTIME_ENV, "").strip()
-    if text:
-        try:
-            runtime = runtime_from_json(text)
-        except (ValueError, KeyError, TypeError) as exc:
-            log.warning("%s is not a runtime (%s); running with the defaults", RUNTIME_ENV, exc)
-            runtime = Runtime()
-        worker_setup(runtime)
-        return runtime
+    """The runtime :func:`worker_setup` installed in this process (the defaults where none was)."""
     with _runtime_lock:
         return _runtime
 
@@ -230,25 +175,55 @@ def memory_cap(workers: int) -> int:
 
 # ------------------------------------------------------------------ sizing
 class InFlightSizer:
-    """How many episodes this worker keeps in flight (see the module docstring); ``fixed`` overrides."""
+    """How many episodes this worker keeps in flight (see the module docstring); ``fixed`` overrides.
+
+    An episode's CPU is its fair share of the process's: every stretch of process CPU time is split evenly
+    among the episodes in flight then, and an episode's cost is what it was given by the time it ended.
+    (Dividing the process's CPU by the episodes begun, counting a running one as half done, undercounts
+    while fresh episodes pile up, and the count then runs away: 12 in flight a worker instead of 4.)
+    """
 
     def __init__(self, fixed: int | None = None, cap: int = MAX_PER_WORKER, latency_hint_s: float = 0.0):
         self.fixed = fixed
         self.cap = max(1, int(cap))
         self.latency_hint_s = latency_hint_s
         self._lock = threading.Lock()
-        self._cpu0 = _process_cpu()
+        self._cpu_last = _process_cpu()
+        self._shares: dict[int, float] = {}  # episode token -> CPU seconds it has been given so far
+        self._next = 0
         self._done = 0
+        self._done_cpu = 0.0
         self._wait_s = 0.0
-        self._active = 0
 
-    def started(self) -> None:
-        with self._lock:
-            self._active += 1
+    def _advance(self) -> None:
+        """Share the process CPU spent since the last look among the episodes in flight (with the lock held)."""
+        now = _process_cpu()
+        if self._shares:
+            d = (now - self._cpu_last) / len(self._shares)
+            for k in self._shares:
+                self._shares[k] += d
+        self._cpu_last = now  # CPU with nothing in flight (imports, set-up) is no episode's
 
-    def finished(self, row: dict) -> None:
+    def started(self) -> int:
+        """One more episode in flight; its token for :meth:`finished`."""
         with self._lock:
-            self._active -= 1
+            self._advance()
+            token, self._next = self._next, self._next + 1
+            self._shares[token] = 0.0
+            return token
+
+    @property
+    def active(self) -> int:
+        with self._lock:
+            return len(self._shares)
+
+    def finished(self, row: dict, token: int | None = None) -> None:
+        """The episode ``token`` (default: the oldest in flight) ended with ``row``."""
+        with self._lock:
+            self._advance()
+            if token not in self._shares:
+                token = next(iter(self._shares), None)
+            self._done_cpu += self._shares.pop(token, 0.0)
             self._done += 1
             self._wait_s += float((row.get("calls") or {}).get("model_wait_s", 0.0))
 
@@ -257,9 +232,13 @@ class InFlightSizer:
         from zsip.vlm import callstats
 
         with self._lock:
-            done, active, wait = self._done, self._active, self._wait_s
-        cpu = _process_cpu() - self._cpu0
-        cpu_per = cpu / max(1.0, done + 0.5 * active) if cpu >= MEASURE_AFTER_S else CPU_PRIOR_S
+            self._advance()
+            done, done_cpu, wait = self._done, self._done_cpu, self._wait_s
+            running = max(self._shares.values(), default=0.0)
+        if done and done_cpu >= MEASURE_AFTER_S:
+            cpu_per = done_cpu / done
+        else:  # the prior, unless an episode in flight has already cost more
+            cpu_per = max(CPU_PRIOR_S, running)
         cpu_per = max(cpu_per, 0.05)
         if done:
             wait_per = wait / done
@@ -300,7 +279,8 @@ def run_episodes(next_job: Callable[[], Job | None], args: tuple, emit: Callable
 
     ``in_flight``: that many at once (``None`` or 0: sized as it goes, at most ``cap``). Each episode is
     ``fn(job, *args)`` (default :func:`zsip.eval.bench.run_job`, which never raises); ``emit`` gets
-    ``("start", job)`` as it begins and ``("row", job, row)`` as it ends, from the episode's thread.
+    ``("start", job)`` as it begins and ``("row", job, row)`` as it ends, from the episode's thread; the
+    row's ``in_flight`` says how many episodes this process was running as it began.
     Returns how many ran. Call :func:`worker_setup` first in a process of its own.
     """
     fn = fn or _default_fn()
@@ -309,7 +289,7 @@ def run_episodes(next_job: Callable[[], Job | None], args: tuple, emit: Callable
     active = 0
     threads: list[threading.Thread] = []
 
-    def episode(job: Job) -> None:
+    def episode(job: Job, token: int, k: int) -> None:
         nonlocal active
         try:
             emit(("start", job))
@@ -317,8 +297,9 @@ def run_episodes(next_job: Callable[[], Job | None], args: tuple, emit: Callable
                 row = fn(job, *args)
             except BaseException as exc:  # noqa: BLE001 - fn should not raise; a sibling must not go down with it
                 row = _crash_row(job, f"{type(exc).__name__}: {exc}", traceback.format_exc(limit=8))
+            row["in_flight"] = k
             release_memory()
-            sizer.finished(row)
+            sizer.finished(row, token)
             emit(("row", job, row))
         finally:
             with cond:
@@ -334,8 +315,8 @@ def run_episodes(next_job: Callable[[], Job | None], args: tuple, emit: Callable
             if job is None:
                 break
             active += 1
-        sizer.started()
-        t = threading.Thread(target=episode, args=(job,), name=f"episode {job.task} {job.method} {job.seed}",
+        token = sizer.started()
+        t = threading.Thread(target=episode, args=(job, token, sizer.active), name=f"episode {job.task} {job.method} {job.seed}",
                              daemon=True)
         t.start()
         threads.append(t)
@@ -386,6 +367,8 @@ class SweepMonitor:
     """Live figures of a running sweep, for the progress bar (updated by the executor and by :meth:`finished`)."""
 
     in_flight: int = 0
+    total: int = 0  # episodes in the sweep, set as it starts (those a resumed sweep already has included)
+    resumed: int = 0  # ... of which it already had
     started: int = 0
     done: int = 0
     ok: int = 0
@@ -472,6 +455,7 @@ def _in_process(todo: list[Job], args: tuple, runtime: Runtime, per_worker: int 
             if monitor:
                 monitor.start()
             row = run(job, *args)
+            row["in_flight"] = 1
             release_memory()
             yield row
         return
@@ -587,13 +571,13 @@ def _pool(todo: list[Job], args: tuple, runtime: Runtime, workers: int, per_work
                 held[wid].clear()
                 if monitor:
                     monitor.in_flight = max(0, monitor.in_flight - len(lost))
+                deaths += 1
                 if wid in solo:  # it ran one episode alone: that episode brings its process down
                     for job in lost:
                         done.add(job.key)
                         yield _crash_row(job, f"WorkerDied: the worker process running this episode alone died "
                                               f"(exit code {p.exitcode})")
                     continue
-                    deaths += 1
                 if deaths > workers + total:  # workers die whatever they run (a broken set-up): stop trying
                     for job in [*lost, *pending, *suspects]:
                         if job.key not in done:
@@ -616,27 +600,3 @@ def _pool(todo: list[Job], args: tuple, runtime: Runtime, workers: int, per_work
             if p.is_alive():
                 p.terminate()
                 p.join(timeout=5)
-
-
-# ------------------------------------------------------------------ Ray: a threaded actor per worker
-class EpisodeActor:
-    """Episodes in flight in one Ray worker process, on the actor's threads.
-
-    For a Ray executor: ``ray.remote(EpisodeActor).options(num_cpus=1, max_concurrency=K).remote(runtime)``
-    makes a worker that runs up to ``K`` episodes at once (``actor.run.remote(job, *args)`` each; one
-    thread, one world and one OpenGL context per episode), with the sweep's :class:`Runtime` installed.
-    Give :class:`~zsip.vlm.ratelimit.RayStore` as the runtime's ``rate_store`` on a cluster.
-    """
-
-    def __init__(self, runtime: Runtime):
-        import zsip  # noqa: F401
-
-        worker_setup(runtime)
-
-    def run(self, job: Job, *args: Any) -> dict:
-        try:
-            return _default_fn()(job, *args)
-        finally:
-            release_memory()
-
-

@@ -38,6 +38,13 @@ in what they ask, never in how a pixel becomes a robot target:
     along 8 mm of its width and 5 mm up from the fingertips; between the open fingers and those sides nothing
     (a sloping part of the target, a thin neighbour) may stand above the
     fingertips, or the closing fingers would catch on it;
+  - a grasp holds the object within 3 cm of its middle (the mean of its points
+    seen from above) where it can: a keypoint at the end of a long object is
+    moved in towards its middle (a stapler held by its end turns out of the
+    fingers); where no grasp near the middle fits (the eraser between two
+    blocks), the nearest grasp found is kept;
+  - the object's middle must lie between the fingers: a grip on one wall of a
+    mug or an open box (its middle far along the closing axis) tips out;
   - when no axis works at the keypoint, the nearest point of the object where
     one does is taken (5 mm steps); when there is none, the plan says why
     (:attr:`GraspPlan.reason`) and :func:`keypoint_grasps` leaves the keypoint
@@ -84,6 +91,12 @@ CONTACT_BIN_M = 0.002
 YAW_STEPS = 12
 SEARCH_STEP_M = 0.005
 SEARCH_MAX = 80  # candidate points tried beyond the keypoint
+#: a grasp holds the object no further than this from its middle (seen from above) where it can: held far off
+#: its middle, a heavy object (a stapler by its end) turns about the closing axis, out of the fingers
+MAX_LEVER_M = 0.03
+#: and its middle lies between the fingers (within this of the part they close on): a grip on the wall of a mug
+#: or an open box, its middle far along the closing axis, tips out of them
+RIM_MARGIN_M = 0.01
 NEAR_CAMERA_M = 0.15  # depth nearer than this is the robot's own fingers in view, not the scene
 
 
@@ -258,6 +271,8 @@ class _Cloud:
         border = (xs < 2) | (ys < 2) | (xs >= w - 2) | (ys >= h - 2)  # an object cut by the image's edge
         self.target = pts[near & m]
         self.target_at_border = border[near & m]
+        whole = pts[ok & m]  # all of the target in view: its middle, seen from above (where its weight is)
+        self.middle = whole[:, :2].mean(axis=0) if len(whole) else np.asarray(centre_xy[:2], float)
         self.other = pts[near & ~m]
         self.other = self.other[self.other[:, 2] > TABLE_LEVEL_M]  # the table may be touched: only what stands on it
 
@@ -368,6 +383,10 @@ def _try(cloud: _Cloud, mask, normals, frame: Frame, c_xy, yaw: float):
     else:
         return None, why
     centre = np.asarray(c_xy[:2], float) + axis * (lo + hi) / 2
+    across = float((cloud.middle - centre) @ axis)
+    if abs(across) > width / 2 + RIM_MARGIN_M:
+        return None, (f"the fingers would close on a wall of it {100 * abs(across):.1f} cm from its middle (a rim: it "
+                      "would tip out of them)")
     limit = max(tip - 0.002, TABLE_LEVEL_M)
     inner, outer = MAX_OPENING_M / 2 - FOOTPRINT_MARGIN_M, MAX_OPENING_M / 2 + FINGER_DEPTH_M + FOOTPRINT_MARGIN_M
     half = FINGER_HALF_WIDTH_M + FOOTPRINT_MARGIN_M
@@ -423,7 +442,10 @@ def plan_grasp(xy, kind: str, frame: Frame, mask: np.ndarray, inward_m: float = 
     order = np.argsort(np.linalg.norm(pool - surface[:2], axis=1))
     cands += [pool[i] for i in order[:SEARCH_MAX]]
     first_reason = None
+    off_middle: GraspPlan | None = None  # the nearest grasp found that holds the object far from its middle
     for k, c in enumerate(cands):
+        if off_middle is not None and np.linalg.norm(c - cloud.middle) > MAX_LEVER_M + SEARCH_STEP_M:
+            continue  # only a grasp nearer the middle can do better than the one in hand
         for yaw in yaws:
             got, reason = _try(cloud, mask, normals, frame, c, yaw)
             if got is None:
@@ -433,7 +455,13 @@ def plan_grasp(xy, kind: str, frame: Frame, mask: np.ndarray, inward_m: float = 
             x, y, z, width, pix = got
             pix = (float(pix[0]), float(pix[1])) if pix is not None else (float(p[0]), float(p[1]))
             moved = float(np.hypot(x - surface[0], y - surface[1]))
-            return GraspPlan(True, (x, y, z), float((yaw + np.pi / 2) % np.pi - np.pi / 2), pix, width, moved)
+            plan = GraspPlan(True, (x, y, z), float((yaw + np.pi / 2) % np.pi - np.pi / 2), pix, width, moved)
+            if np.hypot(x - cloud.middle[0], y - cloud.middle[1]) <= MAX_LEVER_M:
+                return plan
+            off_middle = off_middle or plan
+            break
+    if off_middle is not None:  # nothing nearer the middle can be grasped (the eraser between two blocks)
+        return off_middle
     return replace(fallback, reason=f"{first_reason or 'nothing fits'}, here and at every point of the object "
                                     "near it")
 

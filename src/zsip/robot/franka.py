@@ -58,7 +58,8 @@ from zsip.errors import ZsipError
 from zsip.extras import require
 from zsip.robot.base import Failure, MotionResult, SafetyLimits
 from zsip.robot.kinematics import PandaIK, closest_equivalent_yaw, pose_matrix, top_down
-from zsip.robot.mujoco_robot import APPROACH, CAMERA_MIN_RANGE_M, CAMERA_SLIDES_M, LINE_STEP, MOVE_SPEED, PLACE_SPEED, PUSH_SPEED
+from zsip.robot.mujoco_robot import (APPROACH, LINE_STEP, MOVE_SPEED, PLACE_SPEED, PUSH_SPEED, aim_point,
+                                     camera_candidates)
 from zsip.robot.planner import CollisionChecker, JointPlanner
 from zsip.robot.safety import MotionLimits, Refusal, SafetyGuard
 from zsip.robot.twin import GraspOutcome, LineCommand, LineOutcome, MotionError, make_twin
@@ -571,19 +572,17 @@ class FrankaRobot:
 
         return self._run("move_line", body)
 
-    def move_camera(self, pose: Pose) -> MotionResult:
-        """Put the wrist camera's optical frame at ``pose`` (through ``T_tcp_cam``), sliding along its axis where
-        the pose itself is out of reach (as :meth:`zsip.robot.mujoco_robot.MujocoRobot.move_camera`)."""
+    def move_camera(self, pose: Pose, look_at=None) -> MotionResult:
+        """Put the wrist camera's optical frame at ``pose`` (through ``T_tcp_cam``), sliding along its axis or leaning
+        the view towards the vertical about the aimed point (``look_at``) where the pose itself is out of reach
+        (as :meth:`zsip.robot.mujoco_robot.MujocoRobot.move_camera`)."""
         def body(step):
             T = self.guard.transform(pose.matrix(), "move_camera")
-            axis = T[:3, 2]
-            reach = -T[2, 3] / axis[2] if axis[2] < -1e-6 else 0.5
+            aim = aim_point(T) if look_at is None else self.guard.vector(look_at, "move_camera look_at")
             first: MotionError | Refusal | None = None
-            for slide in CAMERA_SLIDES_M:
-                if slide > 0 and reach - slide < CAMERA_MIN_RANGE_M:
-                    continue
+            for tilt, slide, pos, R_cv in camera_candidates(T, aim):
                 Tc = T.copy()
-                Tc[:3, 3] = T[:3, 3] + slide * axis
+                Tc[:3, :3], Tc[:3, 3] = R_cv, pos
                 T_tcp = Tc @ np.linalg.inv(self.T_tcp_cam)
                 try:
                     if Tc[2, 3] < 0.10:
@@ -596,24 +595,31 @@ class FrankaRobot:
                         raise
                     continue
                 got = self.tcp_pose() @ self.T_tcp_cam
-                return {"end_point": tuple(float(v) for v in got[:3, 3]), "details": {"slid_m": round(float(slide), 3)}}
+                return {"end_point": tuple(float(v) for v in got[:3, 3]), "details": {"slid_m": round(float(slide), 3),
+                                                                             "tilt_deg": round(float(tilt), 1)}}
             raise first
 
         return self._run("move_camera", body)
 
-    def push(self, start, end) -> MotionResult:
-        """Closed fingers from ``start`` to ``end`` in a straight line at ``start``'s height (stopped at ``push_force``)."""
+    def push(self, start, end, via=()) -> MotionResult:
+        """Closed fingers from ``start`` (through each ``via`` point) to ``end`` in straight lines at ``start``'s
+        height (stopped at ``push_force``)."""
         cfg = self.config
 
         def body(step):
             s = self.guard.vector(start, "push start")
             e = self.guard.vector(end, "push end")
             e = np.array([e[0], e[1], s[2]])
+            mids = [np.array([*self.guard.vector(p, "push via")[:2], s[2]]) for p in via]
             self.guard.point(s, "push start")
+            for m in mids:
+                self.guard.point(m, "push via")
             self.guard.point(e, "push end")
-            d = (e - s)[:2]
-            if np.linalg.norm(d) < 0.01:
-                raise Refusal("push", "push length", float(np.linalg.norm(d)), 0.01, "m", "shorter than 1 cm")
+            legs = [(b - a)[:2] for a, b in zip([s, *mids], [*mids, e])]
+            length = sum(float(np.linalg.norm(v)) for v in legs)
+            if length < 0.01:
+                raise Refusal("push", "push length", length, 0.01, "m", "shorter than 1 cm")
+            d = next((v for v in reversed(legs) if np.linalg.norm(v) >= 1e-3), legs[-1])
             R = top_down(closest_equivalent_yaw(np.arctan2(d[1], d[0]) + np.pi / 2))
             self._gripper("close")
             self._goto_pose(s + [0, 0, APPROACH], R, "push approach")
@@ -622,7 +628,12 @@ class FrankaRobot:
             if down.stopped:
                 raise MotionError(Failure.BLOCKED, f"the fingers touched something on the way down to {_fmt(s)}, "
                                   f"before the push began ({down.force:.0f} N)", ("something below the start",))
-            across = self._line(e, R, cfg.push_speed, "push", stop_force=cfg.push_force)
+            for m in mids:
+                across = self._line(m, R, cfg.push_speed, "push", stop_force=cfg.push_force)
+                if across.stopped:
+                    break
+            else:
+                across = self._line(e, R, cfg.push_speed, "push", stop_force=cfg.push_force)
             end_point = self.ee_position
             if across.stopped:
                 raise MotionError(Failure.BLOCKED, f"the push was stopped at {_fmt(end_point)}: the contact force "

@@ -74,6 +74,11 @@ class PandaIK:
         q[7:9] = 0.02  # mid-range: the fingers are not part of the IK
         return q
 
+    def fk(self, q, site: str = "tcp") -> np.ndarray:
+        """The 4x4 base-frame pose of ``site`` at arm joints ``q``."""
+        self.config.update(self._q9(q))
+        return self.config.get_transform_frame_to_world(site, "site").as_matrix()
+
     def solve(self, T_target: np.ndarray, seed_q, site: str = "tcp", restarts: tuple = ()) -> IKResult:
         """Arm joints putting ``site`` at ``T_target`` (4x4, base frame), starting from ``seed_q``.
 

@@ -5,7 +5,9 @@ servos following time-parameterised joint references, objects move only
 through contact and friction, and a grasp holds only if the fingers squeeze
 it. The primitives:
 
-* ``move_camera(pose)`` — IK on the cam1 frame, a planned free-space motion.
+* ``move_camera(pose, look_at)`` — IK on the cam1 frame, a planned free-space
+  motion; where the pose is out of reach, the camera slides along its axis
+  or leans towards the vertical about the point it looks at.
 * ``push(start, end)`` — fingers closed, planned to 8 cm above ``start``,
   straight down, a straight line to ``end`` at constant height (IK every
   5 mm, the role Pilz LIN plays in the paper), straight up.
@@ -23,7 +25,10 @@ it. The primitives:
   (the same guarded descent).
 
 Every free-space motion is planned with OMPL against MuJoCo collision
-checking; every straight motion is checked against the table and set-up.
+checking; every straight motion is checked against the table and set-up,
+and starts from a posture from which IK can follow it (by the base, where
+the folded arm's joints 1 and 3 line up, a large joint step that keeps the
+hand on the line is a posture change, taken slowly, not a wrist flip).
 A failure names its cause (``Failure``) and, where the arm was stopped by
 contact, what it ran into (``MotionResult.touched``, from the contact data:
 ``BLOCKED``); a camera move also checks that the optical axis passes within
@@ -45,6 +50,9 @@ from zsip.sim.world import CAM2_HOLD_POINT, CAM2_POS, HOME_JOINTS, World
 from zsip.types import Observation, Pose
 
 APPROACH = 0.08  # height of approach and retreat above a push or grasp point (m)
+#: by the base the folded arm cannot hold the hand that high: the approach heights tried, highest first (a grasp
+#: needs LIFT_CHECK and more)
+APPROACHES = (APPROACH, 0.05, 0.03)
 LINE_STEP = 0.005  # IK waypoint spacing on straight lines (m)
 PUSH_SPEED = 0.05  # m/s
 MOVE_SPEED = 0.10  # m/s for approach and retreat lines
@@ -54,6 +62,14 @@ AXIS_MISS_M = 0.02  # a camera move fails when its optical axis passes further t
 #: where a camera pose is out of reach, the camera slides along its optical axis by these (m, + nearer the scene)
 CAMERA_SLIDES_M = (0.0, 0.10, 0.20, -0.10)
 CAMERA_MIN_RANGE_M = 0.20  # never slid nearer than this to what it looks at (a RealSense's near range)
+#: where no slide reaches, the view leans towards the vertical about its aimed point: these fractions of its tilt
+CAMERA_TILTS = (1.0, 0.75, 0.5, 0.25, 0.0)
+#: a large joint step on a straight line is a posture change, not a wrist flip, where the hand stays this near the line
+ON_LINE_M = 0.004
+ON_LINE_DEG = 1.5
+JOINT_SPEED = 2.175  # rad/s, the Panda's slowest joint limit; straight lines keep under it x velocity_scale
+#: further postures the straight lines are traced back from, at their far end (:meth:`MujocoRobot._approach`)
+_POSTURE_SEEDS = (HOME_JOINTS, (0.0, -0.6, 0.0, -2.9, 0.0, 2.4, 0.785))
 
 
 class MujocoRobot:
@@ -181,12 +197,13 @@ class MujocoRobot:
         q = self.world.arm_joints
         joints = [q]
         self.checker.sync(self.data.qpos)
+        prev = p_from
         for s in np.linspace(0, 1, n + 1)[1:]:
             p = p_from + s * (np.asarray(p_to) - p_from)
             res = self.ik.solve(pose_matrix(p, R), q)
             if not res.ok:
                 return Failure.UNREACHABLE, f"the straight line to {_fmt(p_to)} leaves the arm's reach at {_fmt(p)}"
-            if np.abs(res.q - q).max() > 0.3:
+            if not self._step_ok(q, res.q, prev, p, R):
                 return Failure.UNREACHABLE, f"the straight line to {_fmt(p_to)} needs a wrist flip at {_fmt(p)}"
             hits = self.checker.contacts(res.q, static_only=True, clearance=-0.0005)
             if stop is not None and self.held is not None:  # a guarded put-down is meant to bring it onto a surface
@@ -194,35 +211,91 @@ class MujocoRobot:
             if hits:
                 things = self._geom_things(hits)
                 self._note(things)
+                parts = " and ".join(sorted({n.removeprefix("panda/") for h in hits for n in h[:2]}))
                 return Failure.COLLISION, (f"the straight line to {_fmt(p_to)} would hit "
-                                           f"{', '.join(things) or hits[0][1] or hits[0][0]}")
-            q = res.q
+                                           f"{', '.join(things) or f'the arm itself ({parts})'}")
+            q, prev = res.q, p
             joints.append(q)
-        seg_steps = max(1, int(round(dist / n / speed / self.model.opt.timestep)))
-        refs = [a + (b - a) * k / seg_steps for a, b in zip(joints[:-1], joints[1:]) for k in range(1, seg_steps + 1)]
+        # each 5 mm at ``speed``, or slower where the joints move more (a posture change about a singularity)
+        dt = self.model.opt.timestep
+        qdot = JOINT_SPEED * self.limits.velocity_scale
+        refs = []
+        for a, b in zip(joints[:-1], joints[1:]):
+            steps = max(1, int(round(dist / n / speed / dt)), int(np.ceil(np.abs(b - a).max() / qdot / dt)))
+            refs += [a + (b - a) * k / steps for k in range(1, steps + 1)]
         err = self._follow(np.array(refs), settle_s=0.3, stop=stop)
         if err > 0.02:
             return self._stopped(f"the arm was stopped {err:.3f} rad short on the line to {_fmt(p_to)}")
         return None, ""
 
-    def _lines_feasible(self, points, R) -> bool:
-        """Whether IK follows the straight lines through ``points`` (orientation ``R``) without a wrist flip.
+    def _step_ok(self, qa, qb, pa, pb, R) -> bool:
+        """Whether the joints may go from ``qa`` (TCP at ``pa``) to ``qb`` (at ``pb``) in one waypoint step.
 
-        A dry run of :meth:`_line`'s waypoint IK from the solution at the first
-        point; nothing moves.
+        A small step always may. A large one (joints 1 and 3 swinging together
+        where joint 2 is near zero and they line up: the folded arm near its
+        base) may where the hand stays on the line meanwhile: every posture
+        between the two keeps the TCP within :data:`ON_LINE_M` of the line and
+        its orientation within :data:`ON_LINE_DEG` of ``R``. Otherwise it is a
+        wrist flip, which would swing the hand off the line.
+        """
+        if np.abs(qb - qa).max() <= 0.3:
+            return True
+        pa, pb = np.asarray(pa, float), np.asarray(pb, float)
+        u = (pb - pa) / max(float(np.linalg.norm(pb - pa)), 1e-9)
+        for t in np.linspace(0, 1, 12)[1:-1]:
+            T = self.ik.fk(qa + t * (qb - qa))
+            e = T[:3, 3] - pa
+            if np.linalg.norm(e - (e @ u) * u) > ON_LINE_M or np.degrees(angle_between(T[:3, :3], R)) > ON_LINE_DEG:
+                return False
+        return True
+
+    def _trace(self, points, R, q) -> np.ndarray | None:
+        """:meth:`_line`'s waypoint IK along the straight lines through ``points`` from joints ``q`` at the first.
+
+        Returns the joints at the last point, or None where IK loses the line,
+        needs a wrist flip (:meth:`_step_ok`) or would put the arm into itself
+        or the set-up. Nothing moves.
+        """
+        self.checker.sync(self.data.qpos)
+        for a, b in zip(points[:-1], points[1:]):
+            a, b = np.asarray(a, float), np.asarray(b, float)
+            n = max(1, int(np.ceil(np.linalg.norm(b - a) / LINE_STEP)))
+            prev = a
+            for s in np.linspace(0, 1, n + 1)[1:]:
+                p = a + s * (b - a)
+                r = self.ik.solve(pose_matrix(p, R), q)
+                if not r.ok or not self._step_ok(q, r.q, prev, p, R):
+                    return None
+                hits = self.checker.contacts(r.q, static_only=True, clearance=-0.0005)
+                if self.held is not None:  # what it holds is set down at the end: only the arm's own contacts
+                    hits = [h for h in hits if self.held not in (self._geom_body(h[0]), self._geom_body(h[1]))]
+                if hits:
+                    return None
+                q, prev = r.q, p
+        return q
+
+    def _approach(self, points, R) -> np.ndarray | None:
+        """Joints at ``points[0]`` from which the straight lines through ``points`` can be followed, or None.
+
+        The solution nearest the arm's posture first. Near the base (the arm
+        folded, its elbow at its limit) that posture may be the one from which
+        the way down needs a wrist flip, while another posture of the redundant
+        arm at the same hand pose goes straight down: the lines are then traced
+        backwards from solutions at their far end, and the posture they arrive
+        at (checked forwards again) is where the arm starts.
         """
         res = self._ik(pose_matrix(points[0], R))
-        if not res.ok:
-            return False
-        q = res.q
-        for a, b in zip(points[:-1], points[1:]):
-            n = max(1, int(np.ceil(np.linalg.norm(np.subtract(b, a)) / LINE_STEP)))
-            for s in np.linspace(0, 1, n + 1)[1:]:
-                r = self.ik.solve(pose_matrix(np.asarray(a) + s * (np.asarray(b) - np.asarray(a)), R), q)
-                if not r.ok or np.abs(r.q - q).max() > 0.3:
-                    return False
-                q = r.q
-        return True
+        if res.ok and self._trace(points, R, res.q) is not None:
+            return res.q
+        back = list(points)[::-1]
+        for seed in _POSTURE_SEEDS:
+            end = self.ik.solve(pose_matrix(back[0], R), seed)
+            if not end.ok:
+                continue
+            q0 = self._trace(back, R, end.q)
+            if q0 is not None and self._trace(points, R, q0) is not None:
+                return q0
+        return None
 
     # ----------------------------------------------------------------- contacts, for causes
     def _thing(self, body: int, geom: int) -> str:
@@ -356,30 +429,32 @@ class MujocoRobot:
         failure, reason = self._line(np.asarray(position, float), self.tcp_pose()[:3, :3], speed)
         return self._result("move_line", s0, t0, failure, reason, end_point=self.ee_position)
 
-    def move_camera(self, pose: Pose) -> MotionResult:
-        """Put cam1's optical frame at ``pose`` (base frame), or say why not.
+    def move_camera(self, pose: Pose, look_at=None) -> MotionResult:
+        """Put cam1's optical frame at ``pose`` (base frame), or as near it as the arm can while looking at the same point.
 
-        Where the arm cannot put the camera exactly there (out of reach, or
-        outside the workspace), it slides the camera along its own optical axis
-        by up to :data:`CAMERA_SLIDES_M` (nearer what it looks at first, never
-        nearer than :data:`CAMERA_MIN_RANGE_M` to where the axis meets the
-        table): the view stays centred on the same point, a little closer or
-        further (``details["slid_m"]``, + nearer). The camera must end within
-        1 cm and 3 degrees of the pose it went for, with its optical axis
-        within :data:`AXIS_MISS_M` of where ``pose`` aims it (where its axis
-        meets the table, or 0.5 m ahead for a pose looking above the horizon).
+        The aimed point is ``look_at`` where given (a point on the pose's
+        optical axis: the observe cube's vertex), else where the axis meets the
+        table (0.5 m ahead for a pose looking above the horizon). Where the arm
+        cannot put the camera exactly there (out of reach, outside the
+        workspace, in collision), it slides the camera along its optical axis
+        by :data:`CAMERA_SLIDES_M` (nearer first, never nearer the aimed point
+        than :data:`CAMERA_MIN_RANGE_M`); where no slide works, it leans the
+        view towards the vertical about the aimed point, by the fractions
+        :data:`CAMERA_TILTS` of the pose's tilt (a view tilted 35 degrees
+        across the far edge of the table stands beyond the arm's reach;
+        20 degrees there does not). Either way the view stays centred on the
+        aimed point (``details``: ``slid_m``, + nearer; ``tilt_deg`` as
+        reached and ``tilt_asked_deg``). The camera must end within 1 cm and
+        3 degrees of the pose it went for, with its optical axis within
+        :data:`AXIS_MISS_M` of the aimed point.
         """
         t0, s0 = self.data.time, self._path
         T = pose.matrix()
-        R = T[:3, :3] @ CV_TO_MJ
-        axis = T[:3, 2]
-        reach = -T[2, 3] / axis[2] if axis[2] < -1e-6 else 0.5  # how far ahead the aimed point is
+        aim = aim_point(T) if look_at is None else np.asarray(look_at, float)
         first: tuple[Failure, str] | None = None
         target = None
-        for slide in CAMERA_SLIDES_M:
-            if slide > 0 and reach - slide < CAMERA_MIN_RANGE_M:
-                continue
-            pos = T[:3, 3] + slide * axis
+        for tilt, slide, pos, R_cv in camera_candidates(T, aim):
+            R = R_cv @ CV_TO_MJ
             why = self._bounds(pos)
             if not why and pos[2] < 0.10:
                 why = f"camera target {pos[2]:.3f} m is below the 0.10 m minimum height"
@@ -399,56 +474,86 @@ class MujocoRobot:
                                   + ", ".join(sorted({h[0] for h in hits} | {h[1] for h in hits})[:4]))
                 self._note(self._geom_things(hits))
                 continue
-            target = (slide, pos, res.q)
+            target = (tilt, slide, pos, R_cv, res.q)
             break
         if target is None:
             return self._result("move_camera", s0, t0, *first)
-        slide, pos, q = target
+        tilt, slide, pos, R_cv, q = target
         failure, reason = self._goto(q)
+        got = self.world.camera_info("cam1").T_base_cam
         if failure is None:
-            got = self.world.camera_info("cam1").T_base_cam
             dp = float(np.linalg.norm(got[:3, 3] - pos))
-            da = float(np.degrees(angle_between(got[:3, :3], T[:3, :3])))
-            miss = _axis_miss(got, T)
+            da = float(np.degrees(angle_between(got[:3, :3], R_cv)))
+            miss = _axis_miss(got, aim)
             if dp > 0.01 or da > 3.0 or miss > AXIS_MISS_M:
                 failure, reason = self._stopped(f"the camera ended {dp * 1000:.0f} mm / {da:.1f} deg off "
                                                 f"(its axis {miss * 1000:.0f} mm from where it was aimed)")
         return self._result("move_camera", s0, t0, failure, reason,
-                            end_point=tuple(float(v) for v in self.world.camera_info("cam1").T_base_cam[:3, 3]),
-                            details={"slid_m": round(float(slide), 3)})
+                            end_point=tuple(float(v) for v in got[:3, 3]),
+                            details={"slid_m": round(float(slide), 3), "tilt_deg": round(float(tilt), 1),
+                                     "tilt_asked_deg": round(_tilt_deg(T[:3, 2]), 1)})
 
-    def push(self, start, end) -> MotionResult:
-        """Closed fingers from ``start`` to ``end`` in a straight line at ``start``'s height."""
+    def push(self, start, end, via=()) -> MotionResult:
+        """Closed fingers from ``start`` to ``end`` in a straight line at ``start``'s height.
+
+        ``via``: points the fingers pass through on the way, at the same height (MOKA's pre-contact -> contact
+        keypoint -> post-contact path); ``end`` may then equal ``start`` (in to the contact and back out).
+        """
         t0, s0 = self.data.time, self._path
         start = np.asarray(start, float)
         end = np.array([end[0], end[1], start[2]], float)
-        why = self._bounds(start, end)
+        mids = [np.array([p[0], p[1], start[2]], float) for p in via]
+        why = self._bounds(start, *mids, end)
         if why:
             return self._result("push", s0, t0, Failure.OUT_OF_BOUNDS, why)
-        d = (end - start)[:2]
-        if np.linalg.norm(d) < 0.01:
+        path = [start, *mids, end]
+        legs = [(b - a)[:2] for a, b in zip(path[:-1], path[1:])]
+        if sum(float(np.linalg.norm(v)) for v in legs) < 0.01:
             return self._result("push", s0, t0, Failure.OUT_OF_BOUNDS, "the push is shorter than 1 cm")
+        d = next((v for v in reversed(legs) if np.linalg.norm(v) >= 1e-3), legs[-1])  # the leg that ends it
         # closing axis across the push: the two closed fingers side by side make the widest pusher; the two
         # fingers are alike, so of the two ways round the one whose straight lines the wrist can follow is taken
         psi = closest_equivalent_yaw(np.arctan2(d[1], d[0]) + np.pi / 2)
         R = top_down(psi)
-        if not self._lines_feasible((start + [0, 0, APPROACH], start, end, end + [0, 0, APPROACH]), R):
-            flipped = top_down(psi + np.pi)
-            if self._lines_feasible((start + [0, 0, APPROACH], start, end, end + [0, 0, APPROACH]), flipped):
-                R = flipped
+        way = self._push_way(path, R) or self._push_way(path, top_down(psi + np.pi))
+        q0, up, down = None, APPROACH, APPROACH
+        if way is not None:
+            R, q0, up, down = way
         self._gripper(close=True)
-        steps = ((start + [0, 0, APPROACH], None), (start, MOVE_SPEED), (end, PUSH_SPEED),
-                 (end + [0, 0, APPROACH], MOVE_SPEED))
+        steps = ((start + [0, 0, down], None), (start, MOVE_SPEED), *((p, PUSH_SPEED) for p in path[1:]),
+                 (end + [0, 0, up], MOVE_SPEED))
+        last = len(steps) - 2  # the step that reaches ``end``
         end_point = None
         for k, (target, speed) in enumerate(steps):
-            failure, reason = self._goto_pose(target, R) if speed is None else self._line(target, R, speed)
+            if speed is not None:
+                failure, reason = self._line(target, R, speed)
+            else:
+                failure, reason = self._goto(q0) if q0 is not None else self._goto_pose(target, R)
             if failure is not None:
                 if k >= 2:  # leave upwards, clear of what was touched
                     self._line(self.data.site_xpos[self._tcp] + [0, 0, APPROACH / 2], R, MOVE_SPEED)
                 return self._result("push", s0, t0, failure, reason, end_point=end_point)
-            if k == 2:
+            if k == last:
                 end_point = self.ee_position
         return self._result("push", s0, t0, end_point=end_point)
+
+    def _push_way(self, path, R):
+        """``(R, joints above the start, retreat height, approach height)`` for a push along ``path``, or None.
+
+        The fingers come down from :data:`APPROACH` above the start and leave
+        as high above the end; by the base, where the folded arm cannot hold
+        the hand that high (its links would meet), from lower
+        (:data:`APPROACHES`).
+        """
+        for down in APPROACHES:
+            q0 = self._approach((path[0] + [0, 0, down], *path), R)
+            if q0 is None:
+                continue
+            q_end = self._trace((path[0] + [0, 0, down], *path), R, q0)
+            for up in APPROACHES:
+                if self._trace((path[-1], path[-1] + [0, 0, up]), R, q_end) is not None:
+                    return R, q0, up, down
+        return None
 
     def _grasp(self, grasp, yaw: float) -> tuple[Failure | None, str, np.ndarray, float]:
         """Approach, close, verify and lift; returns (failure, reason, hand rotation, TCP height at grasp).
@@ -466,10 +571,17 @@ class MujocoRobot:
             return Failure.OUT_OF_BOUNDS, why, R, grasp[2]
         self._gripper(close=False)
         first = None
-        # the two fingers are alike: where the wrist cannot come down one way round, it tries the other (yaw + pi)
-        for psi in (closest_equivalent_yaw(yaw), closest_equivalent_yaw(yaw) + np.pi):
+        # the two fingers are alike: where the wrist cannot come down one way round, it tries the other (yaw + pi);
+        # of the two, one whose straight way down (and up again) can be followed first
+        ways = [closest_equivalent_yaw(yaw), closest_equivalent_yaw(yaw) + np.pi]
+        starts = {ways[0]: self._approach((grasp + [0, 0, APPROACH], grasp), top_down(ways[0]))}
+        if starts[ways[0]] is None:
+            starts[ways[1]] = self._approach((grasp + [0, 0, APPROACH], grasp), top_down(ways[1]))
+            ways.sort(key=lambda psi: starts.get(psi) is None)
+        for psi in ways:
             R = top_down(psi)
-            failure, reason = self._goto_pose(grasp + [0, 0, APPROACH], R)
+            q0 = starts.get(psi)
+            failure, reason = self._goto(q0) if q0 is not None else self._goto_pose(grasp + [0, 0, APPROACH], R)
             if failure is None:
                 failure, reason = self._line(grasp, R, MOVE_SPEED)
                 if failure is not None and failure is not Failure.UNREACHABLE:  # it came down and was stopped
@@ -498,15 +610,23 @@ class MujocoRobot:
         T_obj = pose_matrix(b.xpos, b.xmat.reshape(3, 3))
         self.checker.hold(body, np.linalg.inv(self._hand_pose()) @ T_obj)
         self.held = body
-        failure, reason = self._line(grasp + [0, 0, APPROACH], R, MOVE_SPEED)
+        failure, reason = self._retreat(R, APPROACHES[:2], above=grasp)
         if failure is None and float(self.data.body(body).xpos[2]) - z0 < LIFT_CHECK:
             self._note((body,))
             failure, reason = Failure.GRASP_FAILED, f"{body} slipped out of the fingers while lifting"
         if failure is not None:
             self._put_down(self.data.site_xpos[self._tcp][:2], 0.0, R, grasp[2])
             self._release()
-            self._line(self.data.site_xpos[self._tcp] + [0, 0, APPROACH], R, MOVE_SPEED)
+            self._retreat(R)
         return failure, reason, R, grasp[2]
+
+    def _retreat(self, R, heights=APPROACHES, above=None) -> tuple[Failure | None, str]:
+        """Straight up to ``heights`` above ``above`` (where the hand is), as high as the arm can (by the base, lower)."""
+        here = self.data.site_xpos[self._tcp].copy() if above is None else np.asarray(above, float)
+        for h in heights:
+            if self._trace((here, here + [0, 0, h]), R, self.world.arm_joints) is not None:
+                return self._line(here + [0, 0, h], R, MOVE_SPEED)
+        return self._line(here + [0, 0, heights[-1]], R, MOVE_SPEED)
 
     def _hand_pose(self) -> np.ndarray:
         b = self.data.body("panda/hand")
@@ -559,21 +679,29 @@ class MujocoRobot:
             failure, reason = Failure.OUT_OF_BOUNDS, f"place: {why}"
         else:
             low = place + [0, 0, self.limits.min_grasp_tcp_height]
-            if not self._lines_feasible((hover, low), R):  # the wrist cannot come straight down this way round:
-                flipped = R @ np.diag([-1.0, -1.0, 1.0])  # the object turned half round about the vertical
-                if self._lines_feasible((hover, low), flipped):
-                    R = flipped
-            failure, reason = self._goto_pose(hover, R)
+            # where the wrist cannot come straight down this way round, the object turned half round about the
+            # vertical; by the base, from lower down
+            flipped = R @ np.diag([-1.0, -1.0, 1.0])
+            q0 = None
+            for h in APPROACHES[:2]:
+                for R_try in (R, flipped):
+                    q0 = self._approach((place + [0, 0, z_grasp + h], low), R_try)
+                    if q0 is not None:
+                        R, hover = R_try, place + [0, 0, z_grasp + h]
+                        break
+                if q0 is not None:
+                    break
+            failure, reason = self._goto(q0) if q0 is not None else self._goto_pose(hover, R)
             if failure is None:
                 failure, reason = self._put_down(place[:2], place[2], R, z_grasp)
         if failure is not None:  # put it back down where the hand is
             self._put_down(self.data.site_xpos[self._tcp][:2], 0.0, R, z_grasp)
             self._release()
-            self._line(self.data.site_xpos[self._tcp] + [0, 0, APPROACH], R, MOVE_SPEED)
+            self._retreat(R)
             return self._result("pick_and_place", s0, t0, failure, reason)
         end_point = self.ee_position
         self._release()
-        failure, reason = self._line(self.data.site_xpos[self._tcp] + [0, 0, APPROACH], R, MOVE_SPEED)
+        failure, reason = self._retreat(R)
         return self._result("pick_and_place", s0, t0, failure, reason, end_point=end_point,
                             details={"object": body})
 
@@ -607,24 +735,58 @@ class MujocoRobot:
             self._step(int(0.5 / self.model.opt.timestep))  # hold still for the picture
             cam2 = self.world.render("cam2", depth=False)
             end_point = tuple(float(v) for v in self.data.body(body).xipos)
-        back = self._goto_pose(spot, R)
+        q_back = self._approach((spot, [spot[0], spot[1], self.limits.min_grasp_tcp_height]), R)
+        back = self._goto(q_back) if q_back is not None else self._goto_pose(spot, R)
         if back[0] is not None:  # the way back down failed: try above it, higher up
             back = self._goto_pose(spot + [0, 0, 0.1], R)
         if back[0] is None:
             self._put_down(spot[:2], 0.0, R, z_grasp)
         self._release()
-        self._line(self.data.site_xpos[self._tcp] + [0, 0, APPROACH], R, MOVE_SPEED)
+        self._retreat(R)
         return self._result("lift_to_camera", s0, t0, failure, reason, end_point=end_point, cam2=cam2,
                             details={"object": body})
 
 
-def _axis_miss(got: np.ndarray, want: np.ndarray) -> float:
-    """How far the optical axis of camera pose ``got`` passes from the point pose ``want`` is aimed at (m)."""
-    o, z = want[:3, 3], want[:3, 2]
+def aim_point(T: np.ndarray) -> np.ndarray:
+    """Where camera pose ``T``'s optical axis meets the table (0.05-1.5 m ahead; 0.5 m for a view above the horizon)."""
+    o, z = T[:3, 3], T[:3, 2]
     s = -o[2] / z[2] if z[2] < -1e-6 else 0.5
-    aim = o + min(max(s, 0.05), 1.5) * z
-    d = aim - got[:3, 3]
+    return o + min(max(s, 0.05), 1.5) * z
+
+
+def _tilt_deg(axis) -> float:
+    """How far an optical axis leans from straight down (degrees)."""
+    return float(np.degrees(np.arccos(np.clip(-axis[2] / np.linalg.norm(axis), -1.0, 1.0))))
+
+
+def camera_candidates(T: np.ndarray, aim: np.ndarray):
+    """(tilt_deg, slide_m, camera position, optical-frame rotation) to try for camera pose ``T`` aimed at ``aim``.
+
+    The pose's own view first, slid along its axis; then views leaned
+    towards the vertical about ``aim`` (the same distance from it), slid
+    likewise. Every one has its optical axis through ``aim``.
+    """
+    axis = T[:3, 2]
+    dist = float(np.linalg.norm(aim - T[:3, 3]))
+    tilt = np.radians(_tilt_deg(axis))
+    lean = np.cross([0.0, 0.0, -1.0], axis)  # turning straight down about this by ``tilt`` gives the axis
+    fractions = CAMERA_TILTS if tilt > np.radians(1.0) and np.linalg.norm(lean) > 1e-6 else (1.0,)
+    for k in fractions:
+        R = T[:3, :3] if k == 1.0 else axis_angle(lean, (k - 1.0) * tilt) @ T[:3, :3]
+        ax = R[:, 2]
+        base = aim - dist * ax if k != 1.0 else T[:3, 3]
+        for slide in CAMERA_SLIDES_M:
+            if slide > 0 and dist - slide < CAMERA_MIN_RANGE_M:
+                continue
+            yield float(np.degrees(k * tilt)), slide, base + slide * ax, R
+
+
+def _axis_miss(got: np.ndarray, aim) -> float:
+    """How far the optical axis of camera pose ``got`` passes from the point ``aim`` (m); inf where it is behind."""
+    d = np.asarray(aim, float) - got[:3, 3]
     axis = got[:3, 2]
+    if d @ axis <= 0:
+        return float("inf")
     return float(np.linalg.norm(d - (d @ axis) * axis))
 
 

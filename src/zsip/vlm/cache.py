@@ -9,8 +9,8 @@ one in the sweep folder (``OUT/vlm-cache/``, on unless ``--no-cache``);
 **Key.** A request is keyed by the SHA-256 of the client's identity (the
 provider, the model, its VLM string, the effective temperature and output
 limit, the seed, the image settings, and what else its replies depend on:
-``cache_identity()`` where a client has one, e.g. the oracle's noise and
-seed) and of the request: every message's role and text, every image's
+``cache_identity()`` where a client has one, e.g. the oracle's scene: its
+replies read the world) and of the request: every message's role and text, every image's
 SHA-256 of its encoded bytes, size, type and detail, and the JSON schema
 (:func:`zsip.vlm.replay.request_keys`). A request asked several times in an
 episode (a re-look at an unchanged scene) gets the replies recorded for it in
@@ -26,6 +26,16 @@ file, and a killed sweep keeps every reply it received (a line the kill cut
 short is cut off at the next write). A line that is corrupt or from another
 version is skipped with a warning, never trusted; a file with no usable line
 at all is moved aside (``NAME.skipped-TIME``) and started afresh.
+
+**A cache never changes a sweep's results.** A hit must be the reply the
+client would give: so everything the reply depends on besides the request is
+in the key, and a client whose replies are not a function of the key is not
+cached. Such a client's ``cache_identity()`` returns ``None``: the oracle
+with noise (a reply depends on how many random draws the earlier ones took,
+which a hit skips, so a resumed or rerun sweep would draw differently from a
+fresh one) and the oracle without a simulated latency (it costs nothing). A
+model sampled at a temperature above 0 is cached: its hit is one of its
+replies, recorded, as a cassette keeps it (``--no-cache`` asks it afresh).
 
 Hits count as calls in the client's usage (their recorded tokens) at no cost
 (``UsageTotals.cached_calls`` says how many), and in
@@ -64,8 +74,13 @@ def cache_file(where: str | Path, spec: str) -> Path:
     return where / f"{slug}.jsonl"
 
 
-def identity(vlm: Any, temperature: float | None, max_tokens: int | None) -> dict[str, Any]:
-    """What a client's replies depend on besides the request."""
+def identity(vlm: Any, temperature: float | None, max_tokens: int | None) -> dict[str, Any] | None:
+    """What a client's replies depend on besides the request; ``None`` where its ``cache_identity()`` says
+    its replies are not a function of that and the request (it is then not cached)."""
+    extra = getattr(vlm, "cache_identity", None)
+    extra = extra() if callable(extra) else {}
+    if extra is None:
+        return None
     s = getattr(vlm, "settings", None)
     ident: dict[str, Any] = {
         "provider": vlm.provider, "model": vlm.model, "spec": vlm.spec,
@@ -74,9 +89,8 @@ def identity(vlm: Any, temperature: float | None, max_tokens: int | None) -> dic
         "image": [getattr(s, "image_max_side", None), getattr(s, "image_detail", None), getattr(s, "image_format", None)],
         "structured": getattr(vlm, "structured", None),
     }
-    extra = getattr(vlm, "cache_identity", None)
-    if callable(extra):
-        ident["extra"] = extra()
+    if extra:
+        ident["extra"] = extra
     return ident
 
 
@@ -287,6 +301,9 @@ class CachedVLM:
         t, n = _effective(self.inner, temperature, max_tokens)
         key, _ = request_keys(msgs, json_schema, t, n)
         ident = identity(self.inner, t, n)
+        if ident is None:  # not cacheable now (the module docstring): the client answers, nothing is kept
+            return self.inner.complete(msgs, json_schema=json_schema, temperature=temperature,
+                                       max_tokens=max_tokens, question=question)
         ck = cache_key(ident, key)
         with self._lock:
             occurrence = self._seen[ck]
@@ -308,8 +325,16 @@ class CachedVLM:
         return reply
 
 
+def cacheable(vlm: VLM) -> bool:
+    """Whether ``vlm``'s replies may be cached (see the module docstring)."""
+    if str(getattr(vlm, "provider", "")).lower() in UNCACHED_PROVIDERS:
+        return False
+    extra = getattr(vlm, "cache_identity", None)
+    return not callable(extra) or extra() is not None
+
+
 def with_cache(vlm: VLM, where: str | Path | None) -> VLM:
-    """``vlm`` behind the cache at ``where`` (``None``, or a provider that is never cached: ``vlm`` itself)."""
-    if where is None or str(getattr(vlm, "provider", "")).lower() in UNCACHED_PROVIDERS:
+    """``vlm`` behind the cache at ``where`` (``None``, or a client that is not cached: ``vlm`` itself)."""
+    if where is None or not cacheable(vlm):
         return vlm
     return CachedVLM(vlm, where)
