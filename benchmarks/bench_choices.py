@@ -11,7 +11,7 @@ goal revealed), the totals the issue measures, and the run time. Usage:
                                        [--out sweep.jsonl] [--table sweep.md]
 
 The default is the issue's sweep: 8 tasks x 3 seeds, 2 worker processes
-(about 10 minutes on two free cores). ``--quick``: one seed, one place cell,
+(about 15 minutes on two free cores: 5 900 options). ``--quick``: one seed, one place cell,
 one push direction, the cube's corners only (a minute or two). Exits 0
 whatever the figures are.
 """

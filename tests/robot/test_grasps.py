@@ -136,3 +136,21 @@ def test_a_tilted_view_beyond_the_arms_reach_leans_towards_the_vertical_about_it
     px = bench.world.camera_info("cam1").project(np.asarray(action.look_at)[None])[0]
     assert np.linalg.norm(px - (319.5, 239.5)) < 30
     bench.close()
+
+
+def test_a_stapler_held_by_its_end_turns_in_the_fingers_and_the_grasp_says_so():
+    """Held 4.7 cm off its middle by its low base, the fingers 16 degrees off square, its weight turns it about the
+    closing axis: a grasp failure with the cause, not a silent misplacement; the planner takes a keypoint at its end
+    in towards the middle instead."""
+    w = World([Placed(lib.stapler(), (0.47, 0.05, 0.0), 0.0)])
+    robot = MujocoRobot(w)
+    frame = robot.observe().cam1
+    result = robot.pick_and_place((0.423, 0.05, 0.018), np.radians(106), (0.42, -0.12, 0.0))
+    assert not result.ok and result.failure is Failure.GRASP_FAILED, result.describe()
+    assert "turned" in result.reason and result.touched == ("stapler",)
+    mask = frame.mask("stapler")
+    ys, xs = np.nonzero(mask)
+    end = (float(xs[np.argmax(ys)]), float(ys.max()))  # its end nearest the robot, at the image's bottom
+    plan = plan_grasp(end, "boundary", frame, mask)
+    middle = np.array([0.47, 0.05])  # where it stood when the image was taken
+    assert plan.ok and np.linalg.norm(np.array(plan.point[:2]) - middle) <= 0.035, plan

@@ -6,7 +6,10 @@ in what they ask, never in how a pixel becomes a robot target:
 * :func:`push_to_3d` — a push runs on the horizontal plane 1.2 cm below the
   target's top (read from depth), kept between 1.5 and 3.5 cm above the
   table (the fingertips end 9 mm below the TCP: low enough to catch the
-  object, high enough to clear what it lies on). :func:`plan_push` /
+  object, high enough to clear what it lies on); a target taller than the
+  hand's underside (a mug) is pushed at 1.5 cm: the palm, 2 cm ahead of the
+  fingers, meets it first, and meets it lower so (at 3.5 cm the palm's edge
+  hit a mug 7 cm up and tipped it under the hand). :func:`plan_push` /
   :func:`push_plans` check that the closed fingers can come straight down at
   the line's start P (nothing there, a neighbour or the target, higher than
   the fingertips; nothing under the hand higher than it), slide P along the
@@ -113,7 +116,11 @@ def object_top(frame: Frame, mask: np.ndarray) -> float:
 
 
 def push_height(top: float) -> float:
-    return float(np.clip(top - 0.012, 0.015, 0.035))
+    """TCP height of a push of an object whose top is ``top`` (module docstring)."""
+    z = float(np.clip(top - 0.012, 0.015, 0.035))
+    if top > z - PALM_BELOW_TCP_M:  # taller than the hand's underside: the palm, 2 cm ahead of the fingers, meets
+        return 0.015  # it first; as low as the fingers go, so that it meets it as low as it can (less tipping)
+    return z
 
 
 def push_to_3d(start_px, end_px, frame: Frame, mask: np.ndarray, obj: str | None = None) -> Push:

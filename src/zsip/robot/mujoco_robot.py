@@ -12,7 +12,8 @@ it. The primitives:
   straight down, a straight line to ``end`` at constant height (IK every
   5 mm, the role Pilz LIN plays in the paper), straight up.
 * ``pick_and_place(grasp, yaw, place)`` — top-down grasp (approach, close,
-  check that something is between the fingers, lift and check it came up),
+  check that something is between the fingers, lift and check it came up
+  without turning in the fingers),
   planned transfer with the object in hand, a guarded descent (straight down
   until the object touches the surface, as a real arm's contact reflex
   stops it), release, retreat. A grasp may go as low as
@@ -58,6 +59,10 @@ PUSH_SPEED = 0.05  # m/s
 MOVE_SPEED = 0.10  # m/s for approach and retreat lines
 PLACE_SPEED = 0.04  # m/s for the last, guarded centimetres of a put-down
 LIFT_CHECK = 0.04  # an object counts as lifted once it has risen this far (m)
+#: a grasp fails when the object turns this far in the fingers as it is lifted (its weight held off its middle; a wrist
+#: F/T sensor sees the torque): to be put down where it was meant to go (the sweep: up to 24 degrees it still was),
+#: to be shown to cam2 (up to 41 degrees it still was; a mug by its handle turns 55 and more, and falls)
+TURN_MAX_DEG = {"place": 30.0, "show": 45.0}
 AXIS_MISS_M = 0.02  # a camera move fails when its optical axis passes further than this from its aim
 #: where a camera pose is out of reach, the camera slides along its optical axis by these (m, + nearer the scene)
 CAMERA_SLIDES_M = (0.0, 0.10, 0.20, -0.10)
@@ -555,7 +560,8 @@ class MujocoRobot:
                     return R, q0, up, down
         return None
 
-    def _grasp(self, grasp, yaw: float) -> tuple[Failure | None, str, np.ndarray, float]:
+    def _grasp(self, grasp, yaw: float, max_turn_deg: float = TURN_MAX_DEG["place"]
+               ) -> tuple[Failure | None, str, np.ndarray, float]:
         """Approach, close, verify and lift; returns (failure, reason, hand rotation, TCP height at grasp).
 
         The TCP may go down to ``limits.min_grasp_tcp_height`` (fingertips just
@@ -610,10 +616,17 @@ class MujocoRobot:
         T_obj = pose_matrix(b.xpos, b.xmat.reshape(3, 3))
         self.checker.hold(body, np.linalg.inv(self._hand_pose()) @ T_obj)
         self.held = body
+        T_hand_obj = np.linalg.inv(self._hand_pose()) @ T_obj
         failure, reason = self._retreat(R, APPROACHES[:2], above=grasp)
-        if failure is None and float(self.data.body(body).xpos[2]) - z0 < LIFT_CHECK:
+        b = self.data.body(body)
+        turned = float(np.degrees(angle_between(
+            T_hand_obj[:3, :3], (np.linalg.inv(self._hand_pose()) @ pose_matrix(b.xpos, b.xmat.reshape(3, 3)))[:3, :3])))
+        if failure is None and float(b.xpos[2]) - z0 < LIFT_CHECK:
             self._note((body,))
             failure, reason = Failure.GRASP_FAILED, f"{body} slipped out of the fingers while lifting"
+        elif failure is None and turned > max_turn_deg:  # held off its middle, its weight turned it about the fingers
+            self._note((body,))
+            failure, reason = Failure.GRASP_FAILED, f"{body} turned {turned:.0f} deg in the fingers while lifting"
         if failure is not None:
             self._put_down(self.data.site_xpos[self._tcp][:2], 0.0, R, grasp[2])
             self._release()
@@ -712,7 +725,7 @@ class MujocoRobot:
         held (``frame.state``), so it can be judged after the object is back.
         """
         t0, s0 = self.data.time, self._path
-        failure, reason, R, z_grasp = self._grasp(grasp, yaw)
+        failure, reason, R, z_grasp = self._grasp(grasp, yaw, TURN_MAX_DEG["show"])
         if failure is not None:
             return self._result("lift_to_camera", s0, t0, failure, reason)
         body = self.held
