@@ -344,6 +344,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--latency", type=float, default=5.0, help="the slow model's seconds per call")
     ap.add_argument("--in-flight", type=int, default=0, help="for the slow sweep (0: sized by the workers)")
+    ap.add_argument("--also-in-flight", type=int, default=0, help="the slow sweep once more at this fixed count")
     ap.add_argument("--burst", type=int, default=32, help="episodes in flight against the rate-limited server")
     ap.add_argument("--rpm", type=float, default=60)
     ap.add_argument("--skip", default="", help="phases to leave out: serial, cache, ratelimit")
@@ -367,6 +368,10 @@ def main() -> None:
     res["fast"] = sweep("0 s", root / "fast", common, workers=args.workers, cache=False)
     res["slow"] = sweep(f"{args.latency:g} s", root / "slow", common, workers=args.workers, in_flight=args.in_flight,
                         oracle_latency=args.latency)
+    if args.also_in_flight:
+        res["slow_k"] = sweep(f"{args.latency:g} s, {args.also_in_flight} in flight", root / "slow-k", common,
+                              workers=args.workers, in_flight=args.also_in_flight, oracle_latency=args.latency,
+                              cache=False)
     if "cache" not in skip:
         res["resume"] = sweep("rerun (resume)", root / "slow", common, workers=args.workers,
                               in_flight=args.in_flight, oracle_latency=args.latency)
@@ -409,10 +414,16 @@ def main() -> None:
     if slow["mb_per_episode"] is not None:
         print(f"| RSS an in-flight episode adds (slope over the {args.latency:g} s sweep) | "
               f"{slow['mb_per_episode']:.0f} MB |")
-    lw = (longest.get("calls") or {}).get("model_wait_s") or 0.0
-    if lw:
-        print(f"| bound from the longest episode's own model wait | the {args.latency:g} s sweep cannot end before "
-              f"it: ratio <= {fast['wall_s'] / lw:.0%} if it started first and cost no CPU |")
+    lw, lwall = (longest.get("calls") or {}).get("model_wait_s") or 0.0, lm.get("wall_s") or 0.0
+    if lw and lwall:
+        print(f"| bound from the longest episode | the {args.latency:g} s sweep cannot end before it does: ratio <= "
+              f"{fast['wall_s'] / lwall:.0%} even had it started first ({lwall:.0f} s as it ran here), "
+              f"<= {fast['wall_s'] / lw:.0%} from its model wait alone |")
+    if "slow_k" in res:
+        k = res["slow_k"]
+        print(f"| at {args.also_in_flight} in flight, {args.latency:g} s | {k['eph']:.0f} episodes/hour = "
+              f"{k['eph'] / fast['eph']:.0%} of 0 s ({k['ran']} in {k['wall_s']:.0f} s); RSS {k['rss_mb'] / 1024:.2f} GB, "
+              f"PSS {k['pss_mb'] / 1024:.2f} GB; identical to 0 s {compare(fast['rows'], k['rows'])[0]}/{n} |")
     if "serial" in res:
         same, diffs = compare(res["serial"]["rows"], slow["rows"])
         same0, diffs0 = compare(res["serial"]["rows"], fast["rows"])

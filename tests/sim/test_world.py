@@ -114,3 +114,29 @@ def test_a_lone_world_keeps_its_grown_detail_buffer_and_renders_the_same_pixels(
     finally:
         other.close()
     assert other not in world_module._RENDERING
+
+
+def test_worlds_sharing_the_process_context_render_their_own_scene_in_any_order_and_from_any_thread(world):
+    """With EGL every world of a process renders on one OpenGL context (each into its own buffer): frames
+    interleaved between worlds, and taken on other threads at once, are the frames each takes alone."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from zsip.sim import world as world_module
+
+    assert world_module._GL.shared()  # the tests run with MUJOCO_GL=egl
+    alone = world.render("cam1")
+    other = World([Placed(lib.tin(), (0.45, 0.05, 0.0)), Placed(lib.eraser("OTHER"), (0.40, -0.08, 0.0), 1.0)])
+    try:
+        theirs = other.render("cam1")
+        other.render_rgb("cam2")
+        again = world.render("cam1")  # the other world rendered last: its buffer was the one bound
+        for a, b in ((alone, again), (theirs, other.render("cam1"))):
+            assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.seg, b.seg) and np.array_equal(a.depth, b.depth)
+        assert not np.array_equal(alone.rgb, theirs.rgb)
+        with ThreadPoolExecutor(2) as pool:
+            frames = list(pool.map(lambda w: [w.render("cam1") for _ in range(3)], [world, other] * 2))
+        for k, fs in enumerate(frames):
+            ref = alone if k % 2 == 0 else theirs
+            assert all(np.array_equal(f.rgb, ref.rgb) and np.array_equal(f.seg, ref.seg) for f in fs)
+    finally:
+        other.close()

@@ -54,6 +54,9 @@ class Method:
     examples: Callable | None = None
     policy_examples: Callable | None = None
     extra: dict = field(default_factory=dict)
+    #: model calls one step makes, without re-asks (PIVOT: its rounds and the final pick): a sweep starts the
+    #: episodes expected to wait longest on the model first (zsip.eval.bench.longest_first)
+    calls_per_step: int = 1
 
     def agent_config(self, max_steps: int, scene=None, vlm=None) -> AgentConfig:
         """The loop's configuration for one episode (the episode's seed seeds the method's own sampling)."""

@@ -460,13 +460,15 @@ class PivotPolicy(Policy):
     handlers = (PivotPushHandler, PivotGraspHandler, PivotLiftHandler, PivotObserveHandler)
 
 
+#: a PIVOT step asks its rounds and then the final pick
+_CALLS_PER_STEP = PivotConfig.iterations + 1
 register_method(Method("pivot", "PIVOT-style iterative visual prompting with interaction (the paper's 'PIVOT w "
                        "interact perception'): push, grasp, lift; 25 then 10 numbered circles, 3 rounds, final pick",
-                       actions=("push", "grasp", "lift"), policy=PivotPolicy))
+                       actions=("push", "grasp", "lift"), policy=PivotPolicy, calls_per_step=_CALLS_PER_STEP))
 register_method(Method("pivot-active", "PIVOT-style with camera moves only (the paper's 'PIVOT w active "
-                       "perception')", actions=("observe",), policy=PivotPolicy))
+                       "perception')", actions=("observe",), policy=PivotPolicy, calls_per_step=_CALLS_PER_STEP))
 register_method(Method("pivot-all", "PIVOT-style with push, grasp, lift and camera moves (not in the paper)",
-                       policy=PivotPolicy))
+                       policy=PivotPolicy, calls_per_step=_CALLS_PER_STEP))
 
 
 def _choice(run: PivotRun) -> dict:

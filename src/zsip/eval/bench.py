@@ -116,6 +116,35 @@ def jobs(cfg: BenchConfig) -> list[Job]:
     return out
 
 
+def longest_first(todo: list[Job]) -> list[Job]:
+    """``todo`` with the episodes expected to wait longest on the model first (ties keep their order).
+
+    With a slow model a sweep cannot end before its longest episode does: a
+    PIVOT episode of five steps asks some 35 questions, three minutes at 5 s
+    each, as long as a whole 32-episode sweep takes at zero latency; started
+    last, it alone keeps the sweep running. The guess is the method's calls per
+    step times the expert's steps in that scene, plus one for the answer
+    (longest processing time first, the classic rule for a pool of machines).
+    """
+    import functools
+
+    from zsip.baselines.methods import get_method
+    from zsip.tasks import get_task
+
+    @functools.cache
+    def steps(task: str, seed: int) -> int:
+        try:
+            return get_task(task).expert_steps(seed)
+        except Exception:  # noqa: BLE001 - a scene that cannot be laid out fails in its episode, not here
+            return 0
+
+    def guess(job: Job) -> int:
+        m = get_method(job.method)
+        return 0 if not m.uses_vlm else m.calls_per_step * (min(steps(job.task, job.seed), 5) + 1)
+
+    return sorted(todo, key=guess, reverse=True)
+
+
 def read_results(path: Path) -> list[dict]:
     """The rows of a results file (a line cut short by a crash is skipped)."""
     rows = []
@@ -198,6 +227,7 @@ def run_bench(cfg: BenchConfig, out: Path, progress: Callable[[dict, int, int], 
     _end_torn_line(results)
     done = {(r["task"], r["method"], r["vlm"], r["seed"]) for r in old if not r.get("error")}
     todo = [j for j in dict.fromkeys(jobs(cfg)) if j.key not in done]  # a task or seed named twice runs once
+    todo = longest_first(todo)
     rows = [r for r in old if not r.get("error")]
     total = len(rows) + len(todo)
     args = (str(out), cfg.max_steps, cfg.oracle_noise, cfg.save_episodes, cfg.judge)

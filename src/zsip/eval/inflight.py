@@ -3,11 +3,12 @@
 With a slow model an episode spends most of its time waiting for replies.
 A worker process therefore runs several episodes at once, one per thread:
 each episode builds its own :class:`~zsip.sim.world.World` (model, data and
-one OpenGL context, created, used and freed on that thread: EGL makes a
-context current per thread, so one episode's rendering never crosses into
-another's), and a thread waiting on a model call (a socket, a rate-limit
-wait, the oracle's simulated latency: all sleep without the GIL) lets the
-others simulate. The GIL serialises the Python part of the simulation
+MuJoCo rendering context; the worlds of a process draw on one OpenGL
+context, current on one thread at a time, each into its own buffer: see
+``zsip.sim.world._ProcessGL``), and a thread waiting on a model call (a
+socket, a rate-limit wait, the oracle's simulated latency: all sleep
+without the GIL) lets the others simulate. The sweep hands out the episodes
+expected to wait longest first (:func:`zsip.eval.bench.longest_first`). The GIL serialises the Python part of the simulation
 within a process; MuJoCo's stepping, Mesa's rasteriser and ONNX's OCR run
 outside it. CPU parallelism comes from the processes (``--workers``, one per
 core by default), overlap with the model from the threads.
@@ -80,9 +81,10 @@ HEADROOM = 1.0
 ROUND_UP_FROM = 0.25
 #: seconds between starting two episodes in a worker (their CPU bursts and memory peaks then do not coincide)
 STAGGER_S = 0.5
-#: resident memory of an in-flight episode (world and robot: 90 MB, one OpenGL context: 80 MB, its frames,
-#: fragmentation) and of a worker's own (libraries, OCR and embedding models), in MB: what caps the count
-EPISODE_MB = 250
+#: resident memory of an in-flight episode (model and its three MjData: 90 MB, its rendering context on the
+#: process's OpenGL context: 50 MB, its frames, fragmentation) and of a worker's own (libraries, OCR and
+#: embedding models, the OpenGL context), in MB: what caps the count
+EPISODE_MB = 200
 WORKER_MB = 900
 #: most episodes a worker keeps in flight, whatever the estimate
 MAX_PER_WORKER = 32

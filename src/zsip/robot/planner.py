@@ -10,7 +10,6 @@ within scaled Franka joint velocity, acceleration and jerk limits.
 
 from __future__ import annotations
 
-import copy
 import threading
 import time
 import zlib
@@ -38,17 +37,23 @@ class Plan:
 
 
 class CollisionChecker:
-    """Collision queries on a private copy of the world's model and state (the live simulation is never touched).
+    """Collision queries on the world's model with a private state (the live simulation's state is never touched).
 
-    The copy's robot geoms carry a collision margin of ``clearance``, so MuJoCo
-    reports near misses as contacts with a positive distance; a query then
-    keeps those closer than the clearance it asks for.
+    During a query the robot geoms carry a collision margin of ``clearance``,
+    so MuJoCo reports near misses as contacts with a positive distance; a
+    query then keeps those closer than the clearance it asks for. The margins
+    are the live model's own again as the query returns: the checker shares
+    the model (a copy would hold a second set of the arm's meshes, 40 MB an
+    in-flight episode), and queries run on the thread that steps it.
     """
 
     def __init__(self, model: mujoco.MjModel, arm_qadr: np.ndarray, clearance: float):
-        self.model = copy.copy(model)
+        # the live model itself, not a copy (40 MB an episode: the arm's meshes): the clearance margins are
+        # put on it only for the instant of a query (:meth:`contacts`), on the thread that also steps it
+        self.model = model
         m = self.model
         self.data = mujoco.MjData(m)
+        self._margin = np.zeros(m.ngeom)  # the margins a query uses
         self.arm_qadr = arm_qadr
         self.clearance = clearance
         names = [m.body(b).name for b in range(m.nbody)]
@@ -63,8 +68,8 @@ class CollisionChecker:
         self.checks = 0
 
     def _set_margins(self) -> None:
-        self.model.geom_margin[:] = 0.0
-        self.model.geom_margin[self.robot_geom | self.held_geom] = max(self.clearance, 0.0)
+        self._margin[:] = 0.0
+        self._margin[self.robot_geom | self.held_geom] = max(self.clearance, 0.0)
 
     def sync(self, qpos: np.ndarray) -> None:
         """Take the live world's configuration (objects where they are now)."""
@@ -103,7 +108,12 @@ class CollisionChecker:
             d.qpos[adr : adr + 3] = T_obj[:3, 3]
             d.qpos[adr + 3 : adr + 7] = quat
             mujoco.mj_kinematics(m, d)
-        mujoco.mj_collision(m, d)
+        live = m.geom_margin.copy()
+        m.geom_margin[:] = self._margin
+        try:
+            mujoco.mj_collision(m, d)
+        finally:  # the live simulation steps with its own margins
+            m.geom_margin[:] = live
         self.checks += 1
         if d.ncon == 0:
             return []

@@ -41,6 +41,9 @@ process and copied for each build.
 from __future__ import annotations
 
 import functools
+import os
+import sys
+import threading
 import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -436,7 +439,8 @@ def _add_room(spec: mujoco.MjSpec, config: WorldConfig, look: Look | None = None
             g.castshadow = False
     spec.visual.global_.offwidth = max(config.width * config.detail_scale, 640)
     spec.visual.global_.offheight = max(config.height * config.detail_scale, 480)
-    spec.visual.quality.shadowsize = config.shadow_size
+    # no shadow map where no shadow is drawn (its depth buffer is some 20 MB of an in-flight episode's memory)
+    spec.visual.quality.shadowsize = config.shadow_size if config.shadows else 0
     spec.visual.map.znear = 0.01
     spec.stat.extent = 1.5
     spec.stat.center = [0.4, 0.0, 0.2]
@@ -510,6 +514,113 @@ def build_spec(placed: list[Placed], config: WorldConfig | None = None, look: Lo
     if config.contact_shadows and not config.shadows:
         _add_contact_shadows(spec, placed)
     return spec
+
+
+class _ProcessGL:
+    """One OpenGL context for every world of this process (EGL only), current on one thread at a time.
+
+    Each world still has its own MuJoCo rendering context (its meshes,
+    textures and offscreen buffer on the GPU side), but on this one OpenGL
+    context. Why: Mesa's CPU rasteriser keeps working memory per OpenGL
+    context sized by the largest frame it drew (about 75 MB after a native
+    detail frame) and a new context costs about 300 ms to make; with
+    episodes in flight (many worlds in one worker process) one context per
+    world was about half of each episode's memory. EGL lets a context be
+    current on one thread at a time, so :meth:`current` holds a process lock
+    while a world renders and lets the context go after; the worlds of a
+    process render one at a time (the rasteriser uses every core for each).
+    Other back ends (OSMesa, GLFW) keep a context per world.
+    """
+
+    def __init__(self) -> None:
+        self.lock = threading.RLock()
+        self._ctx = None
+        self._local = threading.local()
+
+    @staticmethod
+    def shared() -> bool:
+        """Whether this process's worlds share one context (the EGL back end)."""
+        return os.environ.get("MUJOCO_GL", "").lower() == "egl"
+
+    @contextmanager
+    def current(self) -> Iterator[object | None]:
+        """The process's context, current on this thread for the block (nested blocks are free)."""
+        if not self.shared():
+            yield None
+            return
+        with self.lock:
+            depth = getattr(self._local, "depth", 0)
+            if self._ctx is None:
+                from mujoco.rendering.classic import gl_context
+                from OpenGL import EGL
+
+                self._egl = EGL
+                self._ctx = gl_context.GLContext(640, 480)  # EGL's needs no size: it draws into FBOs
+            if depth == 0:
+                self._ctx.make_current()
+            self._local.depth = depth + 1
+            try:
+                yield self._ctx
+            finally:
+                self._local.depth = depth
+                if depth == 0:  # let it go, so that another thread may make it current
+                    egl = self._egl
+                    egl.eglMakeCurrent(egl.eglGetCurrentDisplay(), egl.EGL_NO_SURFACE, egl.EGL_NO_SURFACE,
+                                       egl.EGL_NO_CONTEXT)
+
+
+_GL = _ProcessGL()
+
+
+def _on_gl(method):
+    """A World method that renders: it runs with the process's OpenGL context current (:class:`_ProcessGL`)
+    and drawing into this world's offscreen buffer (which buffer is bound is the OpenGL context's state, and
+    the last world to render in the process bound its own)."""
+
+    @functools.wraps(method)
+    def wrapped(self, *args, **kwargs):
+        with _GL.current() as ctx:
+            r = self._renderer
+            if ctx is not None and r is not None and r._mjr_context is not None:
+                mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, r._mjr_context)
+            return method(self, *args, **kwargs)
+
+    return wrapped
+
+
+class _ProcessContextRenderer(mujoco.Renderer):
+    """A ``mujoco.Renderer`` whose MuJoCo context lives on the process's OpenGL context (:class:`_ProcessGL`).
+
+    The set-up is ``Renderer.__init__``'s but for the OpenGL context, which
+    is the process's and outlives it; use it inside ``_GL.current()``.
+    """
+
+    def __init__(self, model: mujoco.MjModel, height: int, width: int):  # noqa: D107 - no Renderer.__init__
+        self._gl_context = self._mjr_context = None
+        self._width, self._height, self._model = width, height, model
+        self._scene = mujoco.MjvScene(model=model, maxgeom=10000)
+        self._scene_option = mujoco.MjvOption()
+        self._rect = mujoco.MjrRect(0, 0, width, height)
+        with _GL.current() as ctx:
+            self._mjr_context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._mjr_context)
+            self._mjr_context.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        self._depth_rendering = self._segmentation_rendering = False
+        self._gl_context = ctx  # Renderer.render makes it current: it is already, under the process lock
+
+    def close(self) -> None:
+        if self._mjr_context is not None:
+            with _GL.current():
+                self._mjr_context.free()
+        self._mjr_context = self._gl_context = None
+
+    def __del__(self) -> None:
+        try:
+            finalizing = sys.is_finalizing()
+        except (AttributeError, TypeError):  # the interpreter is tearing the module down
+            return
+        if not finalizing:  # at exit the process's context goes with the process
+            self.close()
 
 
 class _SharedContextView(mujoco.Renderer):
@@ -709,22 +820,23 @@ class World:
     def _renderer_at(self, scale: int) -> mujoco.Renderer:
         """The renderer of an image size, made on first use (scale 1: the images sent; more: native detail).
 
-        One OpenGL context per world: the scale-1 renderer owns it, with an
-        offscreen buffer of the images sent; a detail scale is a view of the
-        same context whose buffer :meth:`_detail` grows for the render and
-        shrinks after it. An episode then holds about 75 MB of rendering state
-        between renders instead of 420 MB (a 1920 x 1440 multisampled buffer
-        and a second copy of the meshes), and makes one context instead of
-        two; the pixels are the same (the buffer's size does not enter them).
-        The context is current on the thread that renders: a world renders on
-        one thread at a time (an in-flight episode keeps its world on its own).
+        One MuJoCo rendering context per world (on the process's OpenGL
+        context with EGL: :class:`_ProcessGL`; on one of its own otherwise):
+        the scale-1 renderer owns it, with an offscreen buffer of the images
+        sent; a detail scale is a view of the same context whose buffer
+        :meth:`_detail` grows for the render and shrinks after it. An episode
+        then holds about 60 MB of rendering state between renders instead of
+        420 MB (a 1920 x 1440 multisampled buffer, a second copy of the meshes,
+        the rasteriser's memory of two contexts); the pixels are the same (the
+        buffer's size does not enter them).
         """
         if self._renderer is None:
             buf = self.model.vis.global_
             full = (buf.offwidth, buf.offheight)
             buf.offwidth, buf.offheight = self.config.width, self.config.height
             try:
-                self._renderer = mujoco.Renderer(self.model, self.config.height, self.config.width)
+                make = _ProcessContextRenderer if _GL.shared() else mujoco.Renderer
+                self._renderer = make(self.model, self.config.height, self.config.width)
             finally:
                 buf.offwidth, buf.offheight = full
         if scale == 1:
@@ -830,11 +942,13 @@ class World:
         flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
         flags[mujoco.mjtRndFlag.mjRND_HAZE] = 0
 
+    @_on_gl
     def render_rgb(self, camera: str = "cam1", scale: int = 1) -> np.ndarray:
         with self._detail(scale) as r:
             self._update(self._cam_id(camera), r)
             return r.render().copy()
 
+    @_on_gl
     def render_depth(self, camera: str = "cam1", scale: int = 1) -> np.ndarray:
         with self._detail(scale) as r:
             r.enable_depth_rendering()
@@ -844,6 +958,7 @@ class World:
             finally:
                 r.disable_depth_rendering()
 
+    @_on_gl
     def render_seg(self, camera: str = "cam1", only: set[str] | None = None, scale: int = 1) -> np.ndarray:
         """Label index per pixel; with ``only``, every geom not of those labels is left out (unoccluded view)."""
         m = self.model
@@ -866,6 +981,7 @@ class World:
         ids = np.where(raw[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), raw[..., 0], -1)
         return self._geom_label[ids]
 
+    @_on_gl
     def render_alone(self, name: str, elevation_deg: float = -50.0, azimuth_deg: float = 25.0,
                      fill: float = 0.85) -> np.ndarray:
         """RGB of object ``name`` alone on the table (nothing else drawn: no robot, no other object), seen
@@ -909,6 +1025,7 @@ class World:
             m.geom_group[:] = saved
             head.diffuse[:], head.ambient[:] = lamp
 
+    @_on_gl
     def render(self, camera: str = "cam1", depth: bool | None = None, scale: int = 1) -> Frame:
         """RGB, depth (cam1 only unless asked), segmentation and camera of one view, at the current state.
 
@@ -951,6 +1068,7 @@ class World:
         finally:
             mujoco.mj_copyData(self.data, self.model, keep)
 
+    @_on_gl
     def close(self) -> None:
         _RENDERING.discard(self)
         self._grown = None

@@ -235,6 +235,14 @@ class Task(ABC):
         initial = world.object_poses()
         return Scene(self, int(seed), world, self.annotate(world, info), info, initial)
 
+    def expert_steps(self, seed: int = 0) -> int:
+        """How many steps the expert takes in ``seed``'s scene, without building a world (a sweep's guess at
+        how long an episode runs: it starts the longest first)."""
+        from zsip.tasks.clutter import PlannedScene
+
+        placed, info, _ = self._layout(seed, 0)
+        return len(self.annotate(PlannedScene(placed), info).steps)
+
     def facts(self, seed: int = 0, clutter: int | None = None) -> dict:
         """The per-seed facts of ``seed``'s scene (the word printed, the language ...), without building a world."""
         return self._layout(seed, clutter)[1]
