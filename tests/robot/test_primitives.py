@@ -167,3 +167,23 @@ def test_a_push_beside_the_base_is_followed_through_the_folded_arms_posture_chan
     w.step(0.3)
     moved = np.subtract(w.object_pose("cube").pos[:2], centre)
     assert moved @ d > 0.05
+
+
+def test_fingers_that_land_on_the_target_at_the_push_start_come_down_further_back_or_say_what_they_landed_on():
+    """P on an unseen part of the target (beyond the image's edge, under an overhang): the guarded descent stops
+    on it, the fingers come down again 1 cm further back, and push; where every place up to 3 cm back is on it,
+    the push fails BLOCKED and names it."""
+    slab = lib.block("slab", lib.RED, (0.10, 0.10, 0.02))  # lower than the hand: pushed with the fingers
+    w = World([Placed(slab, (0.55, 0.0, 0.0), 0.0)])
+    robot = MujocoRobot(w)
+    p0 = np.array(w.object_pose("slab").pos)
+    result = robot.push((0.598, 0.0, 0.015), (0.45, 0.0, 0.015))  # P 2 mm inside its far edge: on its top
+    assert result.ok, result.describe()
+    assert result.details["start_backed_m"] == pytest.approx(0.02)  # 1 cm back still lands on its edge
+    w.step(0.3)
+    assert p0[0] - w.object_pose("slab").pos[0] > 0.08
+    w = World([Placed(slab, (0.55, 0.0, 0.0), 0.0)])
+    robot = MujocoRobot(w)
+    on_top = robot.push((0.55, 0.0, 0.015), (0.40, 0.0, 0.015))  # P on its middle: 3 cm back is still on it
+    assert not on_top.ok and on_top.failure is Failure.BLOCKED
+    assert on_top.touched == ("slab",) and "came down on slab" in on_top.reason

@@ -9,8 +9,10 @@ it. The primitives:
   motion; where the pose is out of reach, the camera slides along its axis
   or leans towards the vertical about the point it looks at.
 * ``push(start, end)`` — fingers closed, planned to 8 cm above ``start``,
-  straight down, a straight line to ``end`` at constant height (IK every
-  5 mm, the role Pilz LIN plays in the paper), straight up.
+  straight down (guarded: where the fingers land on an object the camera did
+  not see there, they come up and down again further back along the line),
+  a straight line to ``end`` at constant height (IK every 5 mm, the role
+  Pilz LIN plays in the paper), straight up.
 * ``pick_and_place(grasp, yaw, place)`` — top-down grasp (approach, close,
   check that something is between the fingers, lift and check it came up
   without turning in the fingers),
@@ -72,6 +74,12 @@ CAMERA_TILTS = (1.0, 0.75, 0.5, 0.25, 0.0)
 #: a large joint step on a straight line is a posture change, not a wrist flip, where the hand stays this near the line
 ON_LINE_M = 0.004
 ON_LINE_DEG = 1.5
+#: where the closed fingers land on an object on their way down to a push's start (P was on unseen ground: beyond
+#: the image's edge, where the target runs on out of view, or under an overhang), they come up and down again this
+#: much further back along the line, up to PUSH_BACKOFFS times (3 cm: as far as perception slides P back)
+PUSH_BACKOFF_M = 0.01
+PUSH_BACKOFFS = 3
+LANDED_M = 0.002  # a guarded descent stopped higher than this above its goal landed on something
 JOINT_SPEED = 2.175  # rad/s, the Panda's slowest joint limit; straight lines keep under it x velocity_scale
 #: further postures the straight lines are traced back from, at their far end (:meth:`MujocoRobot._approach`)
 _POSTURE_SEEDS = (HOME_JOINTS, (0.0, -0.6, 0.0, -2.9, 0.0, 2.4, 0.785))
@@ -516,31 +524,69 @@ class MujocoRobot:
         if sum(float(np.linalg.norm(v)) for v in legs) < 0.01:
             return self._result("push", s0, t0, Failure.OUT_OF_BOUNDS, "the push is shorter than 1 cm")
         d = next((v for v in reversed(legs) if np.linalg.norm(v) >= 1e-3), legs[-1])  # the leg that ends it
+        first = next((v for v in legs if np.linalg.norm(v) >= 1e-3), legs[0])  # the leg that starts it
+        back = np.array([*(-first / max(float(np.linalg.norm(first)), 1e-9)), 0.0])
         # closing axis across the push: the two closed fingers side by side make the widest pusher; the two
         # fingers are alike, so of the two ways round the one whose straight lines the wrist can follow is taken
         psi = closest_equivalent_yaw(np.arctan2(d[1], d[0]) + np.pi / 2)
-        R = top_down(psi)
-        way = self._push_way(path, R) or self._push_way(path, top_down(psi + np.pi))
-        q0, up, down = None, APPROACH, APPROACH
-        if way is not None:
-            R, q0, up, down = way
         self._gripper(close=True)
-        steps = ((start + [0, 0, down], None), (start, MOVE_SPEED), *((p, PUSH_SPEED) for p in path[1:]),
-                 (end + [0, 0, up], MOVE_SPEED))
-        last = len(steps) - 2  # the step that reaches ``end``
-        end_point = None
-        for k, (target, speed) in enumerate(steps):
-            if speed is not None:
-                failure, reason = self._line(target, R, speed)
-            else:
-                failure, reason = self._goto(q0) if q0 is not None else self._goto_pose(target, R)
+        # the fingers come down at P; where they land on an object there (depth did not see it: P beyond the
+        # image's edge where the target runs on out of view, or under an overhang: a tilted book's upper edge), a
+        # real arm's contact reflex stops them: they come up and down again PUSH_BACKOFF_M further back
+        landed_on: list[str] = []
+        backed = 0.0
+        for k in range(PUSH_BACKOFFS + 1):
+            p0 = start + back * (k * PUSH_BACKOFF_M)
+            if k and self._bounds(p0):
+                break
+            backed, path = k * PUSH_BACKOFF_M, [p0, *mids, end]
+            R = top_down(psi)
+            way = self._push_way(path, R) or self._push_way(path, top_down(psi + np.pi))
+            q0, up, down = None, APPROACH, APPROACH
+            if way is not None:
+                R, q0, up, down = way
+            failure, reason = self._goto(q0) if q0 is not None else self._goto_pose(p0 + [0, 0, down], R)
+            if failure is None:
+                failure, reason = self._line(p0, R, MOVE_SPEED, stop=self._landed)
             if failure is not None:
-                if k >= 2:  # leave upwards, clear of what was touched
-                    self._line(self.data.site_xpos[self._tcp] + [0, 0, APPROACH / 2], R, MOVE_SPEED)
+                return self._result("push", s0, t0, failure, reason)
+            if self.data.site_xpos[self._tcp][2] <= p0[2] + LANDED_M:
+                landed_on = []
+                break  # down at the push's height
+            landed_on += [t for t in self._landed(names=True) if t not in landed_on]
+            self._line(p0 + [0, 0, down], R, MOVE_SPEED)  # up again
+        if landed_on:
+            self._note(landed_on)
+            return self._result("push", s0, t0, Failure.BLOCKED,
+                                f"the fingers came down on {' and '.join(landed_on)} at the push's start and at "
+                                f"every place up to {backed:.2f} m back along the line")
+        end_point = None
+        steps = (*((p, PUSH_SPEED) for p in path[1:]), (end + [0, 0, up], MOVE_SPEED))
+        for j, (target, speed) in enumerate(steps):
+            failure, reason = self._line(target, R, speed)
+            if failure is not None:  # leave upwards, clear of what was touched
+                self._line(self.data.site_xpos[self._tcp] + [0, 0, APPROACH / 2], R, MOVE_SPEED)
                 return self._result("push", s0, t0, failure, reason, end_point=end_point)
-            if k == last:
+            if j == len(steps) - 2:  # the step that reaches ``end``
                 end_point = self.ee_position
-        return self._result("push", s0, t0, end_point=end_point)
+        return self._result("push", s0, t0, end_point=end_point,
+                            details={"start_backed_m": round(backed, 3)} if backed else {})
+
+    def _landed(self, names: bool = False):
+        """Whether the arm rests on an object: touches one (not the table or the set-up) with a contact normal
+        more than 30 deg above the horizontal (what a wrist F/T sensor feels as the hand set down on something;
+        a finger brushing an object's side on the way down is not stopped). ``names``: which objects."""
+        m, d = self.model, self.data
+        out: list[str] = []
+        for c in d.contact[: d.ncon]:
+            b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
+            if (b1 in self._robot_bodies) == (b2 in self._robot_bodies) or abs(c.frame[2]) < 0.5:
+                continue
+            other, geom = (b2, c.geom2) if b1 in self._robot_bodies else (b1, c.geom1)
+            thing = self._thing(other, geom)
+            if thing in self.world.objects and thing not in out:
+                out.append(thing)
+        return out if names else bool(out)
 
     def _push_way(self, path, R):
         """``(R, joints above the start, retreat height, approach height)`` for a push along ``path``, or None.
