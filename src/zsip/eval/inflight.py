@@ -81,10 +81,10 @@ HEADROOM = 1.0
 ROUND_UP_FROM = 0.25
 #: seconds between starting two episodes in a worker (their CPU bursts and memory peaks then do not coincide)
 STAGGER_S = 0.5
-#: resident memory of an in-flight episode (model and its three MjData: 90 MB, its rendering context on the
-#: process's OpenGL context: 50 MB, its frames, fragmentation) and of a worker's own (libraries, OCR and
-#: embedding models, the OpenGL context), in MB: what caps the count
-EPISODE_MB = 200
+#: resident memory of an in-flight episode (the slope of RSS over episodes in flight, measured: its model and
+#: three MjData, 90 MB; its rendering context on the process's OpenGL context, 50 MB; its frames; fragmentation)
+#: and of a worker's own (libraries, OCR and embedding models, the OpenGL context), in MB: what caps the count
+EPISODE_MB = 230
 WORKER_MB = 900
 #: most episodes a worker keeps in flight, whatever the estimate
 MAX_PER_WORKER = 32
