@@ -16,6 +16,7 @@ at a time in this process (workers 1), so the page keeps one URL.
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import os
@@ -116,18 +117,17 @@ def jobs(cfg: BenchConfig) -> list[Job]:
     return out
 
 
-def longest_first(todo: list[Job]) -> list[Job]:
+def longest_first(todo: list[Job], max_steps: int = 5) -> list[Job]:
     """``todo`` with the episodes expected to wait longest on the model first (ties keep their order).
 
     With a slow model a sweep cannot end before its longest episode does: a
     PIVOT episode of five steps asks some 35 questions, three minutes at 5 s
     each, as long as a whole 32-episode sweep takes at zero latency; started
     last, it alone keeps the sweep running. The guess is the method's calls per
-    step times the expert's steps in that scene, plus one for the answer
-    (longest processing time first, the classic rule for a pool of machines).
+    step times the expert's steps in that scene (at most ``max_steps``), plus
+    one for the answer (longest processing time first, the classic rule for a
+    pool of machines).
     """
-    import functools
-
     from zsip.baselines.methods import get_method
     from zsip.tasks import get_task
 
@@ -140,7 +140,9 @@ def longest_first(todo: list[Job]) -> list[Job]:
 
     def guess(job: Job) -> int:
         m = get_method(job.method)
-        return 0 if not m.uses_vlm else m.calls_per_step * (min(steps(job.task, job.seed), 5) + 1)
+        if not m.uses_vlm:
+            return 0
+        return m.calls_per_step * (min(steps(job.task, job.seed), m.max_steps or max_steps) + 1)
 
     return sorted(todo, key=guess, reverse=True)
 
@@ -227,7 +229,7 @@ def run_bench(cfg: BenchConfig, out: Path, progress: Callable[[dict, int, int], 
     _end_torn_line(results)
     done = {(r["task"], r["method"], r["vlm"], r["seed"]) for r in old if not r.get("error")}
     todo = [j for j in dict.fromkeys(jobs(cfg)) if j.key not in done]  # a task or seed named twice runs once
-    todo = longest_first(todo)
+    todo = longest_first(todo, cfg.max_steps)
     rows = [r for r in old if not r.get("error")]
     total = len(rows) + len(todo)
     args = (str(out), cfg.max_steps, cfg.oracle_noise, cfg.save_episodes, cfg.judge)

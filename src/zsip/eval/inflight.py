@@ -8,9 +8,9 @@ context, current on one thread at a time, each into its own buffer: see
 ``zsip.sim.world._ProcessGL``), and a thread waiting on a model call (a
 socket, a rate-limit wait, the oracle's simulated latency: all sleep
 without the GIL) lets the others simulate. The sweep hands out the episodes
-expected to wait longest first (:func:`zsip.eval.bench.longest_first`). The GIL serialises the Python part of the simulation
-within a process; MuJoCo's stepping, Mesa's rasteriser and ONNX's OCR run
-outside it. CPU parallelism comes from the processes (``--workers``, one per
+expected to wait longest first (:func:`zsip.eval.bench.longest_first`). The
+GIL serialises the Python part of the simulation within a process; MuJoCo's
+stepping, Mesa's rasteriser and ONNX's OCR run outside it. CPU parallelism comes from the processes (``--workers``, one per
 core by default), overlap with the model from the threads.
 
 How many in flight (``--in-flight K``: that many over the whole sweep, shared

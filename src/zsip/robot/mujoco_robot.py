@@ -324,17 +324,22 @@ class MujocoRobot:
             return f"held {self.held}"
         return self.model.body(body).name.removeprefix("panda/").replace("_", " ")
 
-    def contacts_now(self) -> list[tuple[str, str]]:
-        """(robot part, thing) for every contact of the robot, or of what it holds, with anything else now."""
+    def _robot_contacts(self):
+        """(robot or held body, other body, the other's geom, contact) for every contact of the robot, or of
+        what it holds, with anything else now."""
         m, d = self.model, self.data
         held = m.body(self.held).id if self.held is not None else -1
-        out = []
         for c in d.contact[: d.ncon]:
             b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
             mover1, mover2 = b1 in self._robot_bodies or b1 == held, b2 in self._robot_bodies or b2 == held
             if mover1 == mover2:
                 continue  # robot with itself or with what it holds, or two things neither of which is the robot
-            mover, other, geom = (b1, b2, c.geom2) if mover1 else (b2, b1, c.geom1)
+            yield (b1, b2, c.geom2, c) if mover1 else (b2, b1, c.geom1, c)
+
+    def contacts_now(self) -> list[tuple[str, str]]:
+        """(robot part, thing) for every contact of the robot, or of what it holds, with anything else now."""
+        out = []
+        for mover, other, geom, _ in self._robot_contacts():
             pair = (self._part(mover), self._thing(other, geom))
             if pair not in out:
                 out.append(pair)
@@ -576,13 +581,10 @@ class MujocoRobot:
         """Whether the arm rests on an object: touches one (not the table or the set-up) with a contact normal
         more than 30 deg above the horizontal (what a wrist F/T sensor feels as the hand set down on something;
         a finger brushing an object's side on the way down is not stopped). ``names``: which objects."""
-        m, d = self.model, self.data
         out: list[str] = []
-        for c in d.contact[: d.ncon]:
-            b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
-            if (b1 in self._robot_bodies) == (b2 in self._robot_bodies) or abs(c.frame[2]) < 0.5:
+        for _, other, geom, c in self._robot_contacts():
+            if abs(c.frame[2]) < 0.5:  # a side brushed
                 continue
-            other, geom = (b2, c.geom2) if b1 in self._robot_bodies else (b1, c.geom1)
             thing = self._thing(other, geom)
             if thing in self.world.objects and thing not in out:
                 out.append(thing)

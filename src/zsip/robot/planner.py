@@ -54,6 +54,7 @@ class CollisionChecker:
         m = self.model
         self.data = mujoco.MjData(m)
         self._margin = np.zeros(m.ngeom)  # the margins a query uses
+        self._live = np.zeros(m.ngeom)  # the live model's, kept aside during a query
         self.arm_qadr = arm_qadr
         self.clearance = clearance
         names = [m.body(b).name for b in range(m.nbody)]
@@ -108,12 +109,12 @@ class CollisionChecker:
             d.qpos[adr : adr + 3] = T_obj[:3, 3]
             d.qpos[adr + 3 : adr + 7] = quat
             mujoco.mj_kinematics(m, d)
-        live = m.geom_margin.copy()
+        np.copyto(self._live, m.geom_margin)  # no allocation: a plan makes thousands of queries
         m.geom_margin[:] = self._margin
         try:
             mujoco.mj_collision(m, d)
         finally:  # the live simulation steps with its own margins
-            m.geom_margin[:] = live
+            m.geom_margin[:] = self._live
         self.checks += 1
         if d.ncon == 0:
             return []

@@ -534,7 +534,7 @@ class _ProcessGL:
 
     def __init__(self) -> None:
         self.lock = threading.RLock()
-        self._ctx = None
+        self._ctx = self._egl = None  # made on first use
         self._local = threading.local()
 
     @staticmethod
@@ -595,7 +595,7 @@ class _ProcessContextRenderer(mujoco.Renderer):
     is the process's and outlives it; use it inside ``_GL.current()``.
     """
 
-    def __init__(self, model: mujoco.MjModel, height: int, width: int):  # noqa: D107 - no Renderer.__init__
+    def __init__(self, model: mujoco.MjModel, height: int, width: int):  # no Renderer.__init__: see above
         self._gl_context = self._mjr_context = None
         self._width, self._height, self._model = width, height, model
         self._scene = mujoco.MjvScene(model=model, maxgeom=10000)
